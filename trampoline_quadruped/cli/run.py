@@ -92,6 +92,10 @@ def _overrides(name: str, args) -> Dict[str, object]:
     if args.mode == 'sim' and name != 'sim_bridge':
         out['use_sim_time'] = True
     if name == 'sim_bridge':
+        if args.duration is not None and not args.separate_processes:
+            # The twin stops stepping at exactly --duration (the run loop checks between
+            # spin slices, which would overshoot by a slice).
+            out['max_duration'] = float(args.duration)
         if args.separate_processes:
             # 3 generators + the mux + this process's monitor (+ the recorder) must be
             # connected before tick 0, or the summary misses the start.
@@ -128,7 +132,7 @@ def _run_in_process(args, files: List[str]) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.parameter import Parameter
 
-    from ..ros.spin import make_executor
+    from ..ros.spin import make_executor, share_sim_clock, Spinner
 
     ros_args = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
     ctx = rclpy.Context()
@@ -146,13 +150,15 @@ def _run_in_process(args, files: List[str]) -> int:
             overrides = [Parameter(k, value=v) for k, v in _overrides(name, args).items()]
             nodes[name] = cls(context=ctx, cli_args=ros_args, parameter_overrides=overrides)
         monitor = _monitor(ctx, args)
+        share_sim_clock(list(nodes.values()) + [monitor])
         executor = make_executor(ctx)
         for n in list(nodes.values()) + [monitor]:
             executor.add_node(n)
         bridge = nodes.get('sim_bridge')
         status = _Status(args, monitor, nodes)
+        spinner = Spinner(executor, monitor)
         while ctx.ok() and not stop.is_set():
-            _drain(executor)
+            spinner.spin()
             status.maybe_print()
             if args.duration is not None and \
                     _elapsed(args, t_wall0, monitor, bridge) >= args.duration:
@@ -196,11 +202,6 @@ def _series(args, monitor):
     return monitor.series()
 
 
-def _drain(executor, budget: int = 200) -> None:
-    """Wait up to 50 ms for work, then run what is ready (``spin_once`` runs one callback)."""
-    executor.spin_once(timeout_sec=0.05)
-    for _ in range(budget):
-        executor.spin_once(timeout_sec=0.0)
 
 
 def _elapsed(args, t_wall0: float, monitor, bridge=None) -> float:
@@ -365,7 +366,7 @@ def _fmt(v) -> str:
 # -- one process per node ----------------------------------------------------------------
 def _run_processes(args, files: List[str]) -> int:
     import rclpy
-    from ..ros.spin import make_executor
+    from ..ros.spin import make_executor, Spinner
 
     procs: Dict[str, subprocess.Popen] = {}
     stop = threading.Event()
@@ -389,8 +390,9 @@ def _run_processes(args, files: List[str]) -> int:
                                            start_new_session=True)
         t_wall0 = time.monotonic()                 # --duration counts from here
         status = _Status(args, monitor, {})
+        spinner = Spinner(executor, monitor)
         while ctx.ok() and not stop.is_set():
-            _drain(executor)
+            spinner.spin()
             status.maybe_print()
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:

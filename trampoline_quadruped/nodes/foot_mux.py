@@ -17,8 +17,8 @@ from std_srvs.srv import Trigger
 from ..core.attitude import quat_to_rpy
 from ..core.mux import FootMux as CoreMux, INPUTS, MuxParams, TickAssembler
 from ..ros import diagnostics as diag
-from ..ros.conversions import (array_to_polygon, imu_orientation, ns_to_stamp,
-                               polygon_to_array, stamp_to_ns)
+from ..ros import cdr
+from ..ros.conversions import polygon_from_raw
 from ..ros.params import ParamBinding
 from ..ros.qos import (BALANCE_OFFSETS, FOOT_POSITIONS, GAIT_FEET, IMU, MOTION_OFFSETS,
                        RELIABLE, SENSOR)
@@ -49,10 +49,14 @@ class FootMux(Node):
                          'waiting_ticks': 0, 'safe_ticks': 0}
         self.last_error = ''
         self._pub = self.create_publisher(PolygonStamped, FOOT_POSITIONS, RELIABLE)
+        self._encoder = cdr.PolygonEncoder('base_link')
+        # Serialized messages in and out (ros/cdr.py): the 200 Hz path skips rclpy's
+        # per-field message conversion.
         for name, topic in TOPICS.items():
             self.create_subscription(PolygonStamped, topic,
-                                     lambda msg, n=name: self._on_input(n, msg), RELIABLE)
-        self.create_subscription(Imu, IMU, self._on_imu, SENSOR)
+                                     lambda buf, n=name: self._on_input(n, buf), RELIABLE,
+                                     raw=True)
+        self.create_subscription(Imu, IMU, self._on_imu, SENSOR, raw=True)
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._deadline = self._make_deadline(self.core.params.input_deadline)
         self.create_timer(WATCHDOG_PERIOD_S, self._watchdog)
@@ -88,24 +92,32 @@ class FootMux(Node):
             return
         self.core.check_ages({k: (now - v) * 1e-9 for k, v in self.last_rx_ns.items()})
 
-    def _on_input(self, name: str, msg: PolygonStamped) -> None:
+    def _send(self, feet, stamp_ns: int) -> None:
+        sec, nsec = cdr.split_ns(stamp_ns)
+        self._pub.publish(self._encoder.encode(sec, nsec, feet.reshape(-1).tolist()))
+        self.counters['published'] += 1
+
+    def _on_input(self, name: str, buf: bytes) -> None:
         self.last_rx_ns[name] = self._now_ns()
         try:
-            arr = polygon_to_array(msg)
+            stamp_ns, _, arr = polygon_from_raw(buf)
         except ValueError as exc:
             # A non-finite or malformed input is a safety event, not just a dropped message.
             self.counters['inputs_rejected'] += 1
             self.last_error = f'{name}: {exc}'
             self.core.latch(f'{name} input rejected: {exc}')
             return
-        self.assembler.add(name, stamp_to_ns(msg.header.stamp), arr)
+        self.assembler.add(name, stamp_ns, arr)
         if self.assembler.ready():
             self._publish()
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, buf: bytes) -> None:
         self.last_rx_ns['imu'] = self._now_ns()
+        stamp_ns = None
         try:
-            self.rpy = quat_to_rpy(imu_orientation(msg))
+            sec, nsec, quat, _, _ = cdr.decode_imu(buf)
+            stamp_ns = cdr.stamp_ns(sec, nsec)
+            self.rpy = quat_to_rpy(quat)
         except ValueError as exc:
             self.counters['imu_rejected'] += 1
             self.rpy = (float('nan'),) * 3
@@ -113,9 +125,11 @@ class FootMux(Node):
             # Latch now: the generators drop this sample, so no tick would carry it.
             self.core.counters['non_finite'] += 1
             self.core.latch(f'attitude non-finite or malformed ({exc})')
+        if stamp_ns is None:
+            stamp_ns = self._now_ns()                # malformed: no stamp to echo
         if self.assembler.pending is not None:
             self._publish()                          # the previous tick never completed
-        self.assembler.imu(stamp_to_ns(msg.header.stamp))
+        self.assembler.imu(stamp_ns)
         self._check_stale()
         if self.core.latched or self.assembler.ready():
             self._publish()
@@ -132,15 +146,12 @@ class FootMux(Node):
         self._check_stale()
         if self.core.latched and not was and self.rpy is not None:
             # Inputs stopped: command the safe stance now, stamped with the node clock.
-            self._pub.publish(array_to_polygon(self.core.safe_stance,
-                                               ns_to_stamp(self._now_ns())))
-            self.counters['published'] += 1
+            self._send(self.core.safe_stance, self._now_ns())
 
     def _publish(self) -> None:
         self._deadline.cancel()
         # In the safe stance the inputs do not matter: publish at once, count nothing late.
         stamp_ns, inputs = self.assembler.take(count=not self.core.latched)
-        stamp = ns_to_stamp(stamp_ns)
         if not self._all_seen() and not self.core.latched:
             # Start-up: not every input has spoken yet; hold the stance, do not latch.
             self.counters['waiting_ticks'] += 1
@@ -152,8 +163,7 @@ class FootMux(Node):
             feet = out.feet
             if out.safe:
                 self.counters['safe_ticks'] += 1
-        self._pub.publish(array_to_polygon(feet, stamp))
-        self.counters['published'] += 1
+        self._send(feet, stamp_ns)
 
     def _on_reset(self, request, response):
         was, why = self.core.reset()

@@ -32,10 +32,11 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
-from ..core.legs import JOINT_NAMES
+from ..core.legs import JOINT_NAMES, LEGS
 from ..core.robot import load_robot_config
+from ..ros import cdr
 from ..ros import diagnostics as diag
-from ..ros.conversions import contacts_to_msg, ns_to_stamp, polygon_to_array, stamp_to_ns
+from ..ros.conversions import polygon_from_raw
 from ..ros.params import ParamBinding
 from ..ros.qos import (CLOCK, FOOT_CONTACTS, FOOT_POSITIONS, IMU, JOINT_STATES, RELIABLE,
                        SENSOR, SIM_ODOM)
@@ -107,7 +108,14 @@ class SimBridge(Node):
         self._pub_contacts = self.create_publisher(JointState, FOOT_CONTACTS, SENSOR)
         self._pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
         self._pub_odom = self.create_publisher(Odometry, SIM_ODOM, RELIABLE)
-        self.create_subscription(PolygonStamped, FOOT_POSITIONS, self._on_feet, RELIABLE)
+        # The per-tick messages go out and come in serialized (ros/cdr.py): rclpy's
+        # per-field conversion was a large share of each lockstep tick.
+        self._enc_imu = cdr.ImuEncoder(self.frame_imu)
+        self._enc_contacts = cdr.JointStateEncoder(LEGS)
+        self._enc_joints = cdr.JointStateEncoder(JOINT_NAMES)
+        self._enc_odom = cdr.OdometryEncoder('odom', 'base_link')
+        self.create_subscription(PolygonStamped, FOOT_POSITIONS, self._on_feet, RELIABLE,
+                                 raw=True)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         period = self.cfg.control_dt if self.realtime else WATCHDOG_PERIOD_S
         self._timer = self.create_timer(period, self._on_timer, clock=steady)
@@ -201,10 +209,9 @@ class SimBridge(Node):
         self._step()
         self._publish_tick()
 
-    def _on_feet(self, msg: PolygonStamped) -> None:
-        ns = stamp_to_ns(msg.header.stamp)
+    def _on_feet(self, buf: bytes) -> None:
         try:
-            feet = polygon_to_array(msg)
+            ns, _, feet = polygon_from_raw(buf)
         except ValueError as exc:
             self.rejected += 1
             self.last_error = f'/foot_positions rejected: {exc}'
@@ -241,51 +248,21 @@ class SimBridge(Node):
         if self._wall_first is None:
             self._wall_first = time.monotonic()
         s = self.world.sense()
-        stamp = ns_to_stamp(self._t_ns())
-        self._pub_clock.publish(ClockMsg(clock=stamp))
-        self._pub_contacts.publish(contacts_to_msg(s.contacts, stamp, s.forces))
-        self._pub_imu.publish(self._imu_msg(s, stamp))
-        self._pub_joints.publish(self._joints_msg(s, stamp))
-        self._pub_odom.publish(self._odom_msg(s, stamp))
+        sec, nsec = cdr.split_ns(self._t_ns())
+        self._pub_clock.publish(cdr.encode_clock(sec, nsec))
+        self._pub_contacts.publish(self._enc_contacts.encode(
+            sec, nsec, [1.0 if c else 0.0 for c in s.contacts],
+            (), s.forces.tolist() if s.forces is not None else ()))
+        self._pub_imu.publish(self._enc_imu.encode(sec, nsec, s.quat.tolist(), s.gyro.tolist(),
+                                                   s.accel.tolist()))
+        self._pub_joints.publish(self._enc_joints.encode(sec, nsec, s.q.tolist(),
+                                                         s.qd.tolist(), s.tau.tolist()))
+        q = s.true_quat
+        v_body = rotation_matrix(q).T @ s.vel  # nav_msgs: twist in child_frame_id
+        self._pub_odom.publish(self._enc_odom.encode(sec, nsec, s.pos.tolist(), q.tolist(),
+                                                     v_body.tolist(), s.true_gyro.tolist()))
         self._waiting = True
         self._sent_at = time.monotonic()
-
-    def _imu_msg(self, s: Sensors, stamp) -> Imu:
-        m = Imu()
-        m.header.stamp = stamp
-        m.header.frame_id = self.frame_imu
-        q, w = [float(v) for v in s.quat], [float(v) for v in s.gyro]
-        m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = q
-        m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = w
-        a = s.accel
-        m.linear_acceleration.x, m.linear_acceleration.y, m.linear_acceleration.z = (
-            float(a[0]), float(a[1]), float(a[2]))
-        return m
-
-    def _joints_msg(self, s: Sensors, stamp) -> JointState:
-        m = JointState()
-        m.header.stamp = stamp
-        m.name = list(JOINT_NAMES)
-        m.position = [float(v) for v in s.q]
-        m.velocity = [float(v) for v in s.qd]
-        m.effort = [float(v) for v in s.tau]
-        return m
-
-    def _odom_msg(self, s: Sensors, stamp) -> Odometry:
-        m = Odometry()
-        m.header.stamp = stamp
-        m.header.frame_id = 'odom'
-        m.child_frame_id = 'base_link'
-        p, q = s.pos, s.true_quat
-        m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z = (
-            float(p[0]), float(p[1]), float(p[2]))
-        o = m.pose.pose.orientation
-        o.x, o.y, o.z, o.w = (float(v) for v in q)
-        v_body = rotation_matrix(q).T @ s.vel  # nav_msgs: twist in child_frame_id
-        t = m.twist.twist
-        t.linear.x, t.linear.y, t.linear.z = (float(v) for v in v_body)
-        t.angular.x, t.angular.y, t.angular.z = (float(v) for v in s.true_gyro)
-        return m
 
     def close(self) -> None:
         """Stop stepping and disconnect the physics (idempotent)."""

@@ -1,11 +1,13 @@
 """Message <-> numpy conversions for the topic contract (no math beyond repacking)."""
-from typing import Optional, Sequence
+import math
+from typing import Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point32, PolygonStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 
+from . import cdr
 from ..core.legs import LEGS
 
 
@@ -85,3 +87,54 @@ def imu_angular_velocity(msg) -> np.ndarray:
     """sensor_msgs/Imu body-frame angular velocity (rad/s), shape (3,)."""
     w = msg.angular_velocity
     return np.array([w.x, w.y, w.z], dtype=float)
+
+
+# -- serialized (raw) messages: the control loop's fast path (see ros/cdr.py) -------------
+_LEG_INDEX = {leg: i for i, leg in enumerate(LEGS)}
+
+
+def imu_from_raw(buf) -> Tuple[int, tuple, tuple]:
+    """
+    Serialized sensor_msgs/Imu -> (stamp ns, orientation (x, y, z, w), angular velocity).
+
+    :raises ValueError: on a malformed message or a non-finite angular velocity.
+    """
+    sec, nsec, quat, gyro, _ = cdr.decode_imu(buf)
+    if not (math.isfinite(gyro[0]) and math.isfinite(gyro[1]) and math.isfinite(gyro[2])):
+        raise ValueError('non-finite angular velocity')
+    return cdr.stamp_ns(sec, nsec), quat, gyro
+
+
+def contacts_from_raw(buf) -> Tuple[int, np.ndarray]:
+    """
+    Serialized /foot_contacts JointState -> (stamp ns, bool (4,) in leg order by name).
+
+    :raises ValueError: as :func:`contacts_from_msg`, or on a malformed message.
+    """
+    sec, nsec, names, position, _, _ = cdr.decode_joint_state(buf)
+    if len(names) != len(position):
+        raise ValueError('name and position lengths differ')
+    out = np.zeros(4, dtype=bool)
+    seen = 0
+    for name, v in zip(names, position):
+        i = _LEG_INDEX.get(name)
+        if i is None:
+            continue
+        if not math.isfinite(v):
+            raise ValueError(f'non-finite contact value for {name}')
+        out[i] = v > 0.5
+        seen |= 1 << i
+    if seen != 0b1111:
+        missing = [leg for i, leg in enumerate(LEGS) if not seen & (1 << i)]
+        raise ValueError(f'leg {missing[0]} missing from foot contacts')
+    return cdr.stamp_ns(sec, nsec), out
+
+
+def polygon_from_raw(buf) -> Tuple[int, str, np.ndarray]:
+    """
+    Serialized PolygonStamped of 4 points -> (stamp ns, frame_id, (4, 3) float array).
+
+    :raises ValueError: on a malformed message, a wrong point count or a non-finite value.
+    """
+    sec, nsec, frame, xyz = cdr.decode_polygon(buf)
+    return cdr.stamp_ns(sec, nsec), frame, np.array(xyz, dtype=float).reshape(4, 3)

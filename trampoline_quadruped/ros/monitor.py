@@ -14,7 +14,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
-from .conversions import contacts_from_msg, imu_orientation, stamp_to_ns
+from . import cdr
+from .conversions import contacts_from_raw
 from .qos import DIAGNOSTICS, FOOT_CONTACTS, IMU, RELIABLE
 from ..core.attitude import quat_to_rpy
 from ..recording.timeseries import hold_contacts
@@ -34,24 +35,28 @@ class RunMonitor(Node):
         # Best effort like the publishers, but deep: the observer must not drop samples when
         # its process is busy printing or polling children.
         deep = QoSProfile(depth=2000, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-        self.create_subscription(Imu, IMU, self._on_imu, deep)
-        self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, deep)
+        self.create_subscription(Imu, IMU, self._on_imu, deep, raw=True)
+        self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, deep, raw=True)
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, RELIABLE)
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, buf: bytes) -> None:
         try:
-            r, p, y = quat_to_rpy(imu_orientation(msg))
+            sec, nsec, quat, _, _ = cdr.decode_imu(buf)
+        except ValueError:
+            return
+        try:
+            r, p, y = quat_to_rpy(quat)
         except ValueError:
             r = p = y = math.nan
-        self.imu.append((stamp_to_ns(msg.header.stamp), r, p, y))
+        self.imu.append((cdr.stamp_ns(sec, nsec), r, p, y))
 
-    def _on_contacts(self, msg: JointState) -> None:
+    def _on_contacts(self, buf: bytes) -> None:
         try:
-            c = contacts_from_msg(msg)
+            stamp_ns, c = contacts_from_raw(buf)
         except ValueError:
             return
         self.latest_contacts = c
-        self.contacts[stamp_to_ns(msg.header.stamp)] = c
+        self.contacts[stamp_ns] = c
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for s in msg.status:

@@ -1,10 +1,12 @@
 """
 Executor and main() plumbing shared by every node.
 
-The PyPI Jazzy wheels' ``EventsExecutor.spin()`` runs no callback and ignores SIGINT, while
-``spin_once(timeout_sec=...)`` in a loop works and is the fastest executor measured here
-(p50 0.33 ms per hop in one process), so every node and ``trampoline run`` spin through
-:func:`spin_nodes`.
+The PyPI Jazzy wheels' ``EventsExecutor.spin()`` runs no callback and ignores SIGINT. Its
+``spin_once`` works but costs about 30 us of CPU even when nothing is ready (measured: a
+loop of ``spin_once(0)`` calls was a fifth of a hardware run's main thread), while
+``spin_until_future_complete(future)`` runs every callback as it comes inside the C++
+loop. :class:`Spinner` runs it in slices; every node and ``trampoline run`` spin through
+it (:func:`spin_nodes`), checking their stop conditions between slices.
 """
 import signal
 import sys
@@ -12,9 +14,11 @@ import threading
 from typing import Callable, Iterable, Optional
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 try:
     from rclpy.experimental import EventsExecutor
@@ -29,18 +33,54 @@ def make_executor(context=None, kind: str = 'events'):
     return SingleThreadedExecutor(context=context)
 
 
+class Spinner:
+    """
+    Spin an executor in slices of ``slice_s`` (steady clock), also while it is never idle.
+
+    The events executor's ``spin_until_future_complete`` returns at its timeout only when
+    it is idle: in the lockstep twin there is always work, so a steady-clock timer on
+    ``node`` completes each slice's future instead. A fresh future each slice: the
+    executor adds a done-callback to it, so a shared one would collect them forever.
+    """
+
+    def __init__(self, executor, node, slice_s: float = 0.05):
+        self.executor = executor
+        self.slice_s = float(slice_s)
+        self._node = node
+        self._future: Optional[Future] = None
+        self._timer = node.create_timer(self.slice_s, self._end_slice,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _end_slice(self) -> None:
+        future = self._future
+        if future is not None and not future.done():
+            future.set_result(True)
+
+    def spin(self) -> None:
+        """Run callbacks as they become ready for about one slice."""
+        self._future = Future()
+        self.executor.spin_until_future_complete(self._future, timeout_sec=2 * self.slice_s)
+
+    def close(self) -> None:
+        """Remove the slice timer (idempotent)."""
+        if self._timer is not None:
+            self._node.destroy_timer(self._timer)
+            self._timer = None
+
+
 def spin_nodes(nodes: Iterable, context=None, stop: Optional[threading.Event] = None,
                until: Optional[Callable[[], bool]] = None, kind: str = 'events',
                timeout_sec: float = 0.05) -> None:
     """
     Spin ``nodes`` on one executor until shutdown, ``stop`` is set or ``until()`` is true.
 
-    :param timeout_sec: longest wait per spin_once: bounds the reaction time to ``stop``.
+    :param timeout_sec: length of one spin slice: bounds the reaction time to ``stop``.
     """
     executor = make_executor(context, kind)
     nodes = list(nodes)
     for node in nodes:
         executor.add_node(node)
+    spinner = Spinner(executor, nodes[0], timeout_sec)
     try:
         ctx = context or rclpy.get_default_context()
         while ctx.ok():
@@ -48,7 +88,7 @@ def spin_nodes(nodes: Iterable, context=None, stop: Optional[threading.Event] = 
                 break
             if until is not None and until():
                 break
-            executor.spin_once(timeout_sec=timeout_sec)
+            spinner.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -58,6 +98,7 @@ def spin_nodes(nodes: Iterable, context=None, stop: Optional[threading.Event] = 
         if ctx.ok():
             raise
     finally:
+        spinner.close()
         for node in nodes:
             executor.remove_node(node)
         executor.shutdown()
@@ -98,3 +139,26 @@ def run_node(factory: Callable, args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return 0
+
+
+def share_sim_clock(nodes: Iterable) -> int:
+    """
+    Drive the clocks of all sim-time ``nodes`` of one process from a single /clock.
+
+    Each node with ``use_sim_time`` subscribes ``/clock`` itself: seven subscriptions, so
+    seven deliveries and Python callbacks per 5 ms tick in ``trampoline run --mode sim``.
+    Here the first such node keeps its subscription and the others' clocks are attached to
+    its time source instead (their own time sources drop their subscriptions). Timers and
+    ``now()`` behave as before. Only for nodes that live and die together (one
+    ``trampoline run`` process). Returns how many clocks were moved.
+    """
+    sim = [n for n in nodes if n.has_parameter('use_sim_time')
+           and n.get_parameter('use_sim_time').value
+           and getattr(n, '_time_source', None) is not None]
+    if len(sim) < 2:
+        return 0
+    owner = sim[0]._time_source
+    for node in sim[1:]:
+        node._time_source.detach_node()
+        owner.attach_clock(node.get_clock())
+    return len(sim) - 1

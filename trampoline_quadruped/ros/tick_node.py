@@ -1,7 +1,8 @@
 """
 Base of the three generator nodes: one control tick per ``/imu/data`` sample.
 
-Subscribes ``/imu/data`` and ``/foot_contacts`` (sensor QoS), validates and converts them,
+Subscribes ``/imu/data`` and ``/foot_contacts`` (sensor QoS) as serialized messages
+(``raw=True``: decoded by ``ros/cdr.py``, see there why), validates and converts them,
 and on each IMU sample (with the contacts of the same stamp when ``contacts_match`` says so,
 else the latest) calls :meth:`TickNode.compute` with the
 tick time (the IMU stamp) and publishes its (4, 3) result as a PolygonStamped carrying the
@@ -15,8 +16,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
 from . import diagnostics as diag
-from .conversions import (array_to_polygon, contacts_from_msg, imu_angular_velocity,
-                          imu_orientation, stamp_to_ns)
+from . import cdr
+from .conversions import contacts_from_raw, imu_from_raw
 from .params import ParamBinding
 from .qos import FOOT_CONTACTS, IMU, RELIABLE, SENSOR
 from ..core.attitude import quat_to_rpy
@@ -49,8 +50,9 @@ class TickNode(Node):
         self.last_error = ''
         self.setup(self.binding.values)
         self._pub = self.create_publisher(PolygonStamped, self.output_topic, RELIABLE)
-        self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, SENSOR)
-        self.create_subscription(Imu, IMU, self._on_imu, SENSOR)
+        self._encoder = cdr.PolygonEncoder(self.frame_id)
+        self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, SENSOR, raw=True)
+        self.create_subscription(Imu, IMU, self._on_imu, SENSOR, raw=True)
         self._contacts_timer = self._make_contacts_timer(self.binding.values['contacts_wait'])
         self.diagnostics = diag.Diagnostics(self, 'controller', self.status)
 
@@ -76,11 +78,10 @@ class TickNode(Node):
             return bool(self.get_parameter('use_sim_time').value)
         return mode == 'stamp'
 
-    def _on_contacts(self, msg: JointState) -> None:
+    def _on_contacts(self, buf: bytes) -> None:
         try:
-            self.contacts = contacts_from_msg(msg)
+            self.contacts_stamp_ns, self.contacts = contacts_from_raw(buf)
             self.contacts_seen = True
-            self.contacts_stamp_ns = stamp_to_ns(msg.header.stamp)
         except ValueError as exc:
             self.counters['contacts_rejected'] += 1
             self.last_error = f'foot contacts rejected: {exc}'
@@ -97,16 +98,14 @@ class TickNode(Node):
 
     def _run_pending(self) -> None:
         self._contacts_timer.cancel()
-        stamp_ns, stamp, rpy, gyro = self._pending
+        stamp_ns, rpy, gyro = self._pending
         self._pending = None
-        self._tick(stamp_ns, stamp, rpy, gyro)
+        self._tick(stamp_ns, rpy, gyro)
 
-    def _on_imu(self, msg: Imu) -> None:
+    def _on_imu(self, buf: bytes) -> None:
         try:
-            rpy = quat_to_rpy(imu_orientation(msg))
-            gyro = imu_angular_velocity(msg)
-            if not np.all(np.isfinite(gyro)):
-                raise ValueError('non-finite angular velocity')
+            stamp_ns, quat, gyro = imu_from_raw(buf)
+            rpy = quat_to_rpy(quat)
         except ValueError as exc:
             self.counters['imu_rejected'] += 1
             self.last_error = f'IMU sample rejected: {exc}'
@@ -115,14 +114,13 @@ class TickNode(Node):
         if self._pending is not None:              # its contacts never came: use the latest
             self.counters['contacts_late'] += 1
             self._run_pending()
-        stamp_ns = stamp_to_ns(msg.header.stamp)
         if self._match_by_stamp() and self.contacts_stamp_ns < stamp_ns:
-            self._pending = (stamp_ns, msg.header.stamp, rpy, gyro)
+            self._pending = (stamp_ns, rpy, gyro)
             self._contacts_timer.reset()
             return
-        self._tick(stamp_ns, msg.header.stamp, rpy, gyro)
+        self._tick(stamp_ns, rpy, gyro)
 
-    def _tick(self, stamp_ns: int, stamp, rpy, gyro) -> None:
+    def _tick(self, stamp_ns: int, rpy, gyro) -> None:
         if not self.contacts_seen:
             self.counters['no_contacts_yet'] += 1
         try:
@@ -133,7 +131,8 @@ class TickNode(Node):
             self.get_logger().error(self.last_error, throttle_duration_sec=1.0)
             return
         self.counters['ticks'] += 1
-        self._pub.publish(array_to_polygon(out, stamp, self.frame_id))
+        sec, nsec = cdr.split_ns(stamp_ns)
+        self._pub.publish(self._encoder.encode(sec, nsec, out.reshape(-1).tolist()))
 
     def status(self) -> Tuple[int, str, Dict[str, object]]:
         """Diagnostics: OK; WARN before the first tick and after rejected inputs."""

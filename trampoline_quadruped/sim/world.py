@@ -32,6 +32,23 @@ from ..core.kinematics import LegKinematics
 from ..core.robot import RobotConfig
 
 
+class _CachedClient(bullet_client.BulletClient):
+    """
+    A BulletClient that binds each pybullet function to its client once.
+
+    ``BulletClient.__getattr__`` builds a new ``functools.partial`` (and calls
+    ``inspect.isbuiltin``) on every attribute access: about 45 accesses per control tick,
+    a tenth of the physics tick's time measured with cProfile. The bound partials (and the
+    module's constants) never change for one client, so they are cached on the instance.
+    """
+
+    def __getattr__(self, name):
+        attr = super().__getattr__(name)
+        if not name.startswith('_'):
+            self.__dict__[name] = attr
+        return attr
+
+
 @dataclass(frozen=True)
 class Sensors:
     """
@@ -97,7 +114,7 @@ class World:
         self.gui = bool(gui and os.environ.get('DISPLAY'))
         if self.gui:
             mode = pybullet.GUI
-        self.pb = bullet_client.BulletClient(connection_mode=mode)
+        self.pb = _CachedClient(connection_mode=mode)
         pb = self.pb
         pb.resetSimulation()
         pb.setTimeStep(cfg.physics_dt)

@@ -1,0 +1,274 @@
+"""
+CDR (XCDR1) encoders and decoders for the control loop's hot messages.
+
+The 200 Hz loop publishes and takes its messages as serialized bytes (``publish(bytes)``
+and ``raw=True`` subscriptions): rclpy's generic path converts every message between C
+and Python objects field by field (for ``sensor_msgs/Imu`` that is three numpy covariance
+arrays per sample), which measured about half of the graph's per-tick CPU. The bytes on
+the wire are exactly what rclpy would send (tests compare every encoder with
+``rclpy.serialization.serialize_message`` and every decoder with ``deserialize_message``),
+so any ROS node sees ordinary standard messages.
+
+Layout rules (OMG CDR, as Fast DDS writes it): a 4-byte encapsulation header (``00 01``
+little endian, ``00 00`` big endian, then two option bytes), then the fields with each
+primitive aligned to its size (8 at most) counted from the end of that header; strings are
+a uint32 length that includes the terminating NUL, the bytes and the NUL; sequences are a
+uint32 count and the elements. Pure Python (struct); imports nothing from ROS.
+"""
+import math
+import struct
+from typing import List, Sequence, Tuple
+
+ENCAP_LE = b'\x00\x01\x00\x00'
+_U32 = {'<': struct.Struct('<I'), '>': struct.Struct('>I')}
+_STAMP = {'<': struct.Struct('<iI'), '>': struct.Struct('>iI')}
+_IMU_DOUBLES = 37           # orientation 4 + 9 cov, angular velocity 3 + 9, accel 3 + 9
+_IMU_BODY = {e: struct.Struct(e + '37d') for e in '<>'}
+_POINTS4 = {e: struct.Struct(e + '12f') for e in '<>'}
+_ZERO9 = (0.0,) * 9
+
+
+def _pad(offset: int, align: int) -> int:
+    return (-offset) % align
+
+
+def _cdr_string(text: str) -> bytes:
+    """Encode ``text`` as a CDR string (the caller has aligned the offset to 4)."""
+    data = text.encode('utf-8') + b'\x00'
+    return _U32['<'].pack(len(data)) + data
+
+
+def _endian(buf) -> str:
+    if len(buf) < 4:
+        raise ValueError(f'CDR buffer too short ({len(buf)} bytes)')
+    kind = buf[1]
+    if buf[0] != 0 or kind not in (0, 1):
+        raise ValueError(f'unsupported CDR encapsulation {bytes(buf[:2]).hex()}')
+    return '<' if kind == 1 else '>'
+
+
+class _Reader:
+    """Sequential reader over a CDR body; every read checks the bounds."""
+
+    __slots__ = ('buf', 'pos', 'e')
+
+    def __init__(self, buf):
+        self.e = _endian(buf)
+        self.buf = buf
+        self.pos = 4
+
+    def align(self, n: int) -> None:
+        self.pos += _pad(self.pos - 4, n)
+
+    def unpack(self, st: struct.Struct) -> tuple:
+        end = self.pos + st.size
+        if end > len(self.buf):
+            raise ValueError('CDR buffer truncated')
+        out = st.unpack_from(self.buf, self.pos)
+        self.pos = end
+        return out
+
+    def u32(self) -> int:
+        self.align(4)
+        return self.unpack(_U32[self.e])[0]
+
+    def string(self) -> str:
+        n = self.u32()
+        if n == 0 or self.pos + n > len(self.buf):
+            raise ValueError('CDR string length out of range')
+        raw = bytes(self.buf[self.pos:self.pos + n - 1])
+        self.pos += n
+        try:
+            return raw.decode('utf-8')
+        except UnicodeDecodeError as exc:
+            raise ValueError(f'CDR string not UTF-8: {exc}') from None
+
+    def stamp(self) -> Tuple[int, int]:
+        return self.unpack(_STAMP[self.e])
+
+    def doubles(self) -> Tuple[float, ...]:
+        n = self.u32()
+        if n == 0:
+            return ()
+        if n > (len(self.buf) - self.pos) // 8:
+            raise ValueError('CDR sequence length out of range')
+        self.align(8)
+        return self.unpack(struct.Struct(f'{self.e}{n}d'))
+
+
+def stamp_ns(sec: int, nanosec: int) -> int:
+    """builtin_interfaces/Time fields -> integer nanoseconds."""
+    return sec * 1_000_000_000 + nanosec
+
+
+def split_ns(ns: int) -> Tuple[int, int]:
+    """Integer nanoseconds -> (sec, nanosec)."""
+    return ns // 1_000_000_000, ns % 1_000_000_000
+
+
+class _HeaderEncoder:
+    """A std_msgs/Header with a fixed frame_id: the string part is packed once."""
+
+    def __init__(self, frame_id: str):
+        self.frame = _cdr_string(frame_id)
+        self.end = 4 + 8 + len(self.frame)       # offset in the buffer after the header
+
+    def body_pad(self, align: int) -> bytes:
+        return b'\x00' * _pad(self.end - 4, align)
+
+
+# -- sensor_msgs/Imu ------------------------------------------------------------------------
+class ImuEncoder:
+    """
+    sensor_msgs/Imu with a fixed frame and covariances.
+
+    :param cov: (orientation, angular velocity, linear acceleration) covariances, 9 each.
+    """
+
+    def __init__(self, frame_id: str, cov: Sequence[Sequence[float]] = (_ZERO9,) * 3):
+        self._head = _HeaderEncoder(frame_id)
+        self._pad = self._head.body_pad(8)
+        self._cov = [tuple(float(v) for v in c) for c in cov]
+        if len(self._cov) != 3 or any(len(c) != 9 for c in self._cov):
+            raise ValueError('Imu covariances: three sequences of 9 values')
+
+    def encode(self, sec: int, nanosec: int, quat: Sequence[float], gyro: Sequence[float],
+               accel: Sequence[float]) -> bytes:
+        """Serialize one sample (quaternion x, y, z, w; rad/s; m/s^2, all in the frame)."""
+        c0, c1, c2 = self._cov
+        body = _IMU_BODY['<'].pack(quat[0], quat[1], quat[2], quat[3], *c0,
+                                   gyro[0], gyro[1], gyro[2], *c1,
+                                   accel[0], accel[1], accel[2], *c2)
+        return ENCAP_LE + _STAMP['<'].pack(sec, nanosec) + self._head.frame + self._pad + body
+
+
+def decode_imu(buf) -> Tuple[int, int, tuple, tuple, tuple]:
+    """
+    Return (sec, nanosec, quat (x, y, z, w), gyro (3,), accel (3,)) of a serialized Imu.
+
+    :raises ValueError: on a malformed buffer.
+    """
+    r = _Reader(buf)
+    sec, nsec = r.stamp()
+    r.string()
+    r.align(8)
+    v = r.unpack(_IMU_BODY[r.e])
+    return sec, nsec, v[0:4], v[13:16], v[25:28]
+
+
+# -- geometry_msgs/PolygonStamped (4 points) -------------------------------------------------
+class PolygonEncoder:
+    """geometry_msgs/PolygonStamped of the four feet (leg order) with a fixed frame."""
+
+    def __init__(self, frame_id: str = 'base_link'):
+        self._head = _HeaderEncoder(frame_id)
+        self._count = self._head.body_pad(4) + _U32['<'].pack(4)
+
+    def encode(self, sec: int, nanosec: int, xyz12: Sequence[float]) -> bytes:
+        """Serialize 4 points given as 12 floats (x, y, z per leg, m)."""
+        return (ENCAP_LE + _STAMP['<'].pack(sec, nanosec) + self._head.frame + self._count
+                + _POINTS4['<'].pack(*xyz12))
+
+
+def decode_polygon(buf) -> Tuple[int, int, str, List[float]]:
+    """
+    Return (sec, nanosec, frame_id, 12 floats) of a PolygonStamped with 4 finite points.
+
+    :raises ValueError: on a malformed buffer, a point count other than 4 or a non-finite
+        value.
+    """
+    r = _Reader(buf)
+    sec, nsec = r.stamp()
+    frame = r.string()
+    n = r.u32()
+    if n != 4:
+        raise ValueError(f'expected 4 points (LF, RF, LH, RH), got {n}')
+    v = r.unpack(_POINTS4[r.e])
+    for x in v:
+        if not math.isfinite(x):
+            raise ValueError('non-finite foot position')
+    return sec, nsec, frame, list(v)
+
+
+# -- sensor_msgs/JointState ------------------------------------------------------------------
+class JointStateEncoder:
+    """sensor_msgs/JointState with fixed names (and frame)."""
+
+    def __init__(self, names: Sequence[str], frame_id: str = ''):
+        self._head = _HeaderEncoder(frame_id)
+        self.n = len(names)
+        parts = [self._head.body_pad(4), _U32['<'].pack(self.n)]
+        off = self._head.end + len(parts[0]) + 4
+        for name in names:
+            pad = b'\x00' * _pad(off - 4, 4)
+            s = _cdr_string(name)
+            parts += [pad, s]
+            off += len(pad) + len(s)
+        self._names = b''.join(parts)
+        self._off = off                           # buffer offset after the names
+        self._seq = struct.Struct(f'<{self.n}d')
+
+    def encode(self, sec: int, nanosec: int, position: Sequence[float],
+               velocity: Sequence[float] = (), effort: Sequence[float] = ()) -> bytes:
+        """Serialize one message; each array is empty or has one value per name."""
+        out = [ENCAP_LE, _STAMP['<'].pack(sec, nanosec), self._head.frame, self._names]
+        off = self._off
+        for arr in (position, velocity, effort):
+            n = len(arr)
+            if n not in (0, self.n):
+                raise ValueError(f'JointState array of {n} values for {self.n} names')
+            pad = _pad(off - 4, 4)
+            out.append(b'\x00' * pad + _U32['<'].pack(n))
+            off += pad + 4
+            if n:
+                pad = _pad(off - 4, 8)
+                out.append(b'\x00' * pad + self._seq.pack(*arr))
+                off += pad + 8 * n
+        return b''.join(out)
+
+
+def decode_joint_state(buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
+    """
+    Return (sec, nanosec, names, position, velocity, effort) of a serialized JointState.
+
+    :raises ValueError: on a malformed buffer.
+    """
+    r = _Reader(buf)
+    sec, nsec = r.stamp()
+    r.string()
+    n = r.u32()
+    if n > len(buf):
+        raise ValueError('CDR sequence length out of range')
+    names = [r.string() for _ in range(n)]
+    return (sec, nsec, names, r.doubles(), r.doubles(), r.doubles())
+
+
+# -- rosgraph_msgs/Clock, nav_msgs/Odometry -------------------------------------------------
+def encode_clock(sec: int, nanosec: int) -> bytes:
+    """Serialize a rosgraph_msgs/Clock."""
+    return ENCAP_LE + _STAMP['<'].pack(sec, nanosec)
+
+
+class OdometryEncoder:
+    """nav_msgs/Odometry with fixed frames and zero covariances."""
+
+    _TWIST = struct.Struct('<6d')
+
+    def __init__(self, frame_id: str = 'odom', child_frame_id: str = 'base_link'):
+        self._head = _HeaderEncoder(frame_id)
+        off = self._head.end
+        pad4 = self._head.body_pad(4)
+        child = _cdr_string(child_frame_id)
+        off += len(pad4) + len(child)
+        self._mid = self._head.frame + pad4 + child + b'\x00' * _pad(off - 4, 8)
+        self._zeros36 = b'\x00' * (36 * 8)
+
+    def encode(self, sec: int, nanosec: int, pos: Sequence[float], quat: Sequence[float],
+               lin: Sequence[float], ang: Sequence[float]) -> bytes:
+        """Serialize pose (m, quaternion x y z w) and twist (m/s, rad/s; child frame)."""
+        return b''.join((
+            ENCAP_LE, _STAMP['<'].pack(sec, nanosec), self._mid,
+            struct.pack('<7d', pos[0], pos[1], pos[2], quat[0], quat[1], quat[2], quat[3]),
+            self._zeros36,
+            self._TWIST.pack(lin[0], lin[1], lin[2], ang[0], ang[1], ang[2]),
+            self._zeros36))
