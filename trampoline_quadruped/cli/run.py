@@ -202,8 +202,6 @@ def _series(args, monitor):
     return monitor.series()
 
 
-
-
 def _elapsed(args, t_wall0: float, monitor, bridge=None) -> float:
     """
     Return the time run so far.

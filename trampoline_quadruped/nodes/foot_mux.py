@@ -16,8 +16,8 @@ from std_srvs.srv import Trigger
 
 from ..core.attitude import quat_to_rpy
 from ..core.mux import FootMux as CoreMux, INPUTS, MuxParams, TickAssembler
-from ..ros import diagnostics as diag
 from ..ros import cdr
+from ..ros import diagnostics as diag
 from ..ros.conversions import polygon_from_raw
 from ..ros.params import ParamBinding
 from ..ros.qos import (BALANCE_OFFSETS, FOOT_POSITIONS, GAIT_FEET, IMU, MOTION_OFFSETS,

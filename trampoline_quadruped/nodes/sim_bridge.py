@@ -42,7 +42,7 @@ from ..ros.qos import (CLOCK, FOOT_CONTACTS, FOOT_POSITIONS, IMU, JOINT_STATES, 
                        SENSOR, SIM_ODOM)
 from ..ros.spin import run_node
 from ..sim.config import load_sim_config, SimConfig
-from ..sim.world import rotation_matrix, Sensors, World
+from ..sim.world import rotation_matrix, World
 
 #: how often the steady-clock watchdog checks the lockstep deadline
 WATCHDOG_PERIOD_S = 0.005

@@ -95,7 +95,7 @@ _LEG_INDEX = {leg: i for i, leg in enumerate(LEGS)}
 
 def imu_from_raw(buf) -> Tuple[int, tuple, tuple]:
     """
-    Serialized sensor_msgs/Imu -> (stamp ns, orientation (x, y, z, w), angular velocity).
+    Decode a serialized Imu: (stamp ns, orientation (x, y, z, w), angular velocity).
 
     :raises ValueError: on a malformed message or a non-finite angular velocity.
     """
@@ -107,7 +107,7 @@ def imu_from_raw(buf) -> Tuple[int, tuple, tuple]:
 
 def contacts_from_raw(buf) -> Tuple[int, np.ndarray]:
     """
-    Serialized /foot_contacts JointState -> (stamp ns, bool (4,) in leg order by name).
+    Decode a serialized /foot_contacts JointState: (stamp ns, bool (4,) in leg order).
 
     :raises ValueError: as :func:`contacts_from_msg`, or on a malformed message.
     """
@@ -132,7 +132,7 @@ def contacts_from_raw(buf) -> Tuple[int, np.ndarray]:
 
 def polygon_from_raw(buf) -> Tuple[int, str, np.ndarray]:
     """
-    Serialized PolygonStamped of 4 points -> (stamp ns, frame_id, (4, 3) float array).
+    Decode a serialized PolygonStamped of 4 points: (stamp ns, frame_id, (4, 3) array).
 
     :raises ValueError: on a malformed message, a wrong point count or a non-finite value.
     """

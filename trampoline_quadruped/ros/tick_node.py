@@ -15,8 +15,8 @@ import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 
-from . import diagnostics as diag
 from . import cdr
+from . import diagnostics as diag
 from .conversions import contacts_from_raw, imu_from_raw
 from .params import ParamBinding
 from .qos import FOOT_CONTACTS, IMU, RELIABLE, SENSOR
