@@ -132,7 +132,7 @@ def _run_in_process(args, files: List[str]) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.parameter import Parameter
 
-    from ..ros.spin import make_executor, share_sim_clock, Spinner
+    from ..ros.spin import freeze_startup_objects, make_executor, share_sim_clock, Spinner
 
     ros_args = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
     ctx = rclpy.Context()
@@ -157,6 +157,7 @@ def _run_in_process(args, files: List[str]) -> int:
         bridge = nodes.get('sim_bridge')
         status = _Status(args, monitor, nodes)
         spinner = Spinner(executor, monitor)
+        freeze_startup_objects()
         while ctx.ok() and not stop.is_set():
             spinner.spin()
             status.maybe_print()

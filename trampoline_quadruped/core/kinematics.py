@@ -16,6 +16,7 @@ is ``q2 = knee_sign * bend`` with ``bend >= 0``; fore knees (sign -1) and hind k
 (sign +1) both point toward the body centre.
 """
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -58,6 +59,9 @@ class LegKinematics:
         for i, s in enumerate(self.knee_signs):
             lo, hi = sorted((s * lim[0], s * lim[1]))
             self.q_low[i, 2], self.q_high[i, 2] = lo, hi
+        self._hips = self.hips.tolist()
+        self._knee_signs = [float(v) for v in self.knee_signs]
+        self._q_low, self._q_high = self.q_low.tolist(), self.q_high.tolist()
 
     def _reach(self, bend: float) -> float:
         return float(np.sqrt(self.l1 ** 2 + self.l2 ** 2 + 2 * self.l1 * self.l2 * np.cos(bend)))
@@ -70,11 +74,18 @@ class LegKinematics:
         :returns: (4, 3) foot-sphere centres in base_link, m.
         """
         q = as_leg_array(q, 'joint angles')
-        q0, q1, q2 = q[:, 0], q[:, 1], q[:, 2]
-        x = -self.l1 * np.sin(q1) - self.l2 * np.sin(q1 + q2)
-        zp = -self.l1 * np.cos(q1) - self.l2 * np.cos(q1 + q2)
-        rel = np.stack([x, -np.sin(q0) * zp, np.cos(q0) * zp], axis=1)
-        return self.hips + rel
+        return np.array(self._forward_rows(q.tolist()))
+
+    def _forward_rows(self, q):
+        # Plain floats per leg: on (4,) arrays numpy's per-call overhead is most of the cost
+        # (measured: this and the IK below went from 94 to about 30 us per call).
+        l1, l2 = self.l1, self.l2
+        out = []
+        for (q0, q1, q2), (hx, hy, hz) in zip(q, self._hips):
+            x = -l1 * math.sin(q1) - l2 * math.sin(q1 + q2)
+            zp = -l1 * math.cos(q1) - l2 * math.cos(q1 + q2)
+            out.append([hx + x, hy - math.sin(q0) * zp, hz + math.cos(q0) * zp])
+        return out
 
     def inverse(self, feet) -> IKResult:
         """
@@ -85,25 +96,32 @@ class LegKinematics:
         :raises ValueError: on a wrong shape or non-finite input.
         """
         feet = as_leg_array(feet, 'foot positions')
-        rel = feet - self.hips
-        x, y, z = rel[:, 0], rel[:, 1], rel[:, 2]
-        clamped = np.zeros(4, dtype=bool)
-        # The foot must be below the hip for the leg plane to be defined.
-        z = np.where(z > -1e-3, -1e-3, z)
-        clamped |= rel[:, 2] > -1e-3
-        q0 = np.arctan2(y, -z)
-        zp = -np.hypot(y, z)
-        r = np.hypot(x, zp)
-        r_c = np.clip(r, self.r_min, self.r_max)
-        clamped |= np.abs(r_c - r) > 1e-9
-        scale = np.where(r > 1e-12, r_c / np.maximum(r, 1e-12), 1.0)
-        x, zp = x * scale, zp * scale
-        cos_b = (r_c ** 2 - self.l1 ** 2 - self.l2 ** 2) / (2 * self.l1 * self.l2)
-        bend = np.arccos(np.clip(cos_b, -1.0, 1.0))
-        q2 = self.knee_signs * bend
-        alpha = np.arctan2(-x, -zp)
-        q1 = alpha - np.arctan2(self.l2 * np.sin(q2), self.l1 + self.l2 * np.cos(q2))
-        q = np.stack([q0, q1, q2], axis=1)
-        q_c = np.clip(q, self.q_low, self.q_high)
-        clamped |= np.any(np.abs(q_c - q) > 1e-9, axis=1)
-        return IKResult(q=q_c, reached=self.forward(q_c), clamped=clamped)
+        l1, l2 = self.l1, self.l2
+        r_min, r_max = self.r_min, self.r_max
+        qs, clamped = [], []
+        for i, ((fx, fy, fz), (hx, hy, hz)) in enumerate(zip(feet.tolist(), self._hips)):
+            x, y, z0 = fx - hx, fy - hy, fz - hz
+            # The foot must be below the hip for the leg plane to be defined.
+            clamp = z0 > -1e-3
+            z = -1e-3 if clamp else z0
+            q0 = math.atan2(y, -z)
+            zp = -math.hypot(y, z)
+            r = math.hypot(x, zp)
+            r_c = min(max(r, r_min), r_max)
+            clamp |= abs(r_c - r) > 1e-9
+            scale = r_c / max(r, 1e-12) if r > 1e-12 else 1.0
+            x, zp = x * scale, zp * scale
+            cos_b = (r_c * r_c - l1 * l1 - l2 * l2) / (2 * l1 * l2)
+            bend = math.acos(min(max(cos_b, -1.0), 1.0))
+            q2 = self._knee_signs[i] * bend
+            alpha = math.atan2(-x, -zp)
+            q1 = alpha - math.atan2(l2 * math.sin(q2), l1 + l2 * math.cos(q2))
+            row = []
+            for j, v in enumerate((q0, q1, q2)):
+                c = min(max(v, self._q_low[i][j]), self._q_high[i][j])
+                clamp |= abs(c - v) > 1e-9
+                row.append(c)
+            qs.append(row)
+            clamped.append(clamp)
+        return IKResult(q=np.array(qs), reached=np.array(self._forward_rows(qs)),
+                        clamped=np.array(clamped, dtype=bool))

@@ -124,40 +124,53 @@ class RobotConfig:
         """Total mass in kg (body + 4 legs)."""
         return self.body_mass + 4 * self.leg_mass
 
+    def _derived(self, name: str, make) -> np.ndarray:
+        # The config is frozen, so derived arrays are computed once; callers get a copy
+        # (the control loop reads these every tick: np.stack was 8 us a call).
+        cache = self.__dict__.setdefault('_derived_cache', {})
+        arr = cache.get(name)
+        if arr is None:
+            arr = cache[name] = make()
+        return arr.copy()
+
     @property
     def hips(self) -> np.ndarray:
         """Hip positions in base_link, shape (4, 3), m."""
-        return np.stack([FORE_SIGN * self.hip_x, LEFT_SIGN * self.hip_y,
-                         np.full(4, self.hip_z)], axis=1)
+        return self._derived('hips', lambda: np.stack(
+            [FORE_SIGN * self.hip_x, LEFT_SIGN * self.hip_y, np.full(4, self.hip_z)], axis=1))
 
     @property
     def knee_signs(self) -> np.ndarray:
         """Sign of the knee angle per leg, shape (4,)."""
-        return np.array([self.knee_sign_fore] * 2 + [self.knee_sign_hind] * 2, dtype=float)
+        return self._derived('knee_signs', lambda: np.array(
+            [self.knee_sign_fore] * 2 + [self.knee_sign_hind] * 2, dtype=float))
 
     @property
     def stance_z(self) -> float:
         """Stretched stance foot height in base_link (m, negative: below the hips)."""
         return self.hip_z - self.stance_depth
 
-    @property
-    def nominal_stance(self) -> np.ndarray:
-        """Stretched stance foot positions in base_link, shape (4, 3), m."""
-        p = self.hips.copy()
+    def _stance(self) -> np.ndarray:
+        p = self.hips
         p[:, 2] = self.stance_z
         return p
 
     @property
+    def nominal_stance(self) -> np.ndarray:
+        """Stretched stance foot positions in base_link, shape (4, 3), m."""
+        return self._derived('nominal_stance', self._stance)
+
+    @property
     def workspace_low(self) -> np.ndarray:
         """Lower corner of each foot's workspace box in base_link, shape (4, 3)."""
-        p = self.nominal_stance
-        return p - np.array([self.ws_x_half, self.ws_y_half, self.ws_z_down])
+        return self._derived('workspace_low', lambda: self.nominal_stance - np.array(
+            [self.ws_x_half, self.ws_y_half, self.ws_z_down]))
 
     @property
     def workspace_high(self) -> np.ndarray:
         """Upper corner of each foot's workspace box in base_link, shape (4, 3)."""
-        p = self.nominal_stance
-        return p + np.array([self.ws_x_half, self.ws_y_half, self.ws_z_up])
+        return self._derived('workspace_high', lambda: self.nominal_stance + np.array(
+            [self.ws_x_half, self.ws_y_half, self.ws_z_up]))
 
     def servo_by_joint(self) -> Dict[str, ServoCalibration]:
         """Servo calibration keyed by joint name."""

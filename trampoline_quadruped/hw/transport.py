@@ -7,12 +7,27 @@ soon as it arrives, and on any error (device gone, port missing, bad URL) closes
 reports ``state = 'error'`` with the reason, waits with exponential backoff and reopens,
 calling ``on_connect()`` after each (re)open so a driver can re-send its configuration.
 No ROS here; drivers turn :meth:`status` into ``/diagnostics``.
+
+On a POSIX port (a tty: USB serial, a pty) the reader thread blocks in ``poll()`` on the
+port's file descriptor and reads whatever is there in one ``os.read``: no ``in_waiting``
+ioctl, no per-byte ``read(1)``, no pyserial ``Timeout`` objects (measured: the old
+in_waiting/read loop was a tenth of a core per port at 1 kHz of frames). With
+``min_read`` > 1 the tty's VMIN is set so that the kernel wakes the thread only once that
+many bytes are waiting (a whole frame), not once per byte or USB packet. Ports without a
+file descriptor (``loop://``, ``socket://``) use pyserial's own reads.
 """
+import os
+import select
+import termios
 import threading
 import time
 from typing import Callable, Dict, Optional
 
 import serial
+
+#: the longest ``poll()`` wait: bounds the reaction to :meth:`SerialTransport.close`
+POLL_TIMEOUT_MS = 100
+_READ_SIZE = 4096
 
 CONNECTING = 'connecting'
 CONNECTED = 'connected'
@@ -28,16 +43,23 @@ class SerialTransport:
     :param baudrate: bits per second (ignored by ``socket://``).
     :param on_data: called from the reader thread with each chunk of received bytes.
     :param on_connect: called from the reader thread after each successful open.
-    :param read_timeout_s: longest blocking read; bounds the reaction time to :meth:`close`.
+    :param read_timeout_s: longest blocking read on ports without a file descriptor.
     :param backoff_min_s, backoff_max_s: retry delays after a failure (doubling).
+    :param min_read: bytes the kernel collects before it wakes the reader (tty VMIN, at
+        most 255): the length of the device's smallest complete message.
     """
 
     def __init__(self, url: str, baudrate: int, on_data: Callable[[bytes], None],
                  on_connect: Optional[Callable[[], None]] = None, name: str = 'serial',
                  read_timeout_s: float = 0.01, backoff_min_s: float = 0.05,
-                 backoff_max_s: float = 2.0, opener: Callable = serial.serial_for_url):
+                 backoff_max_s: float = 2.0, opener: Callable = serial.serial_for_url,
+                 min_read: int = 1):
         if not url:
             raise ValueError(f'{name}: empty port')
+        if not 1 <= int(min_read) <= 255:
+            raise ValueError(f'{name}: min_read must be 1..255 bytes, got {min_read}')
+        self.min_read = int(min_read)
+        self._wake_r, self._wake_w = os.pipe()   # close() wakes a reader blocked in poll()
         self.url = url
         self.baudrate = int(baudrate)
         self.name = name
@@ -74,11 +96,22 @@ class SerialTransport:
 
     def close(self, timeout_s: float = 1.0) -> None:
         """Stop the thread and close the port (idempotent)."""
+        if self.state == CLOSED:
+            return
         self._stop.set()
-        self._close_port()
+        try:
+            os.write(self._wake_w, b'x')
+        except OSError:
+            pass
         if self._thread is not None:
             self._thread.join(timeout_s)
+        self._close_port()
         self.state = CLOSED
+        for fd in (self._wake_r, self._wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
 
     @property
     def connected(self) -> bool:
@@ -168,7 +201,69 @@ class SerialTransport:
             self._close_port()
             self._stop.wait(backoff)
 
+    def _deliver(self, data: bytes) -> None:
+        self.bytes_in += len(data)
+        try:
+            self._on_data(data)
+        except Exception as exc:  # noqa: BLE001 - count, keep reading
+            self.callback_errors += 1
+            self.last_error = f'on_data failed: {exc!r}'
+
     def _read_loop(self, port) -> None:
+        try:
+            fd = port.fileno()
+        except (AttributeError, NotImplementedError, ValueError, OSError,
+                serial.SerialException):
+            fd = None
+        if fd is None:
+            self._read_loop_generic(port)
+        else:
+            self._read_loop_fd(fd)
+
+    def _set_vmin(self, fd: int) -> None:
+        if self.min_read <= 1:
+            return
+        try:
+            attrs = termios.tcgetattr(fd)
+            attrs[6][termios.VMIN] = self.min_read
+            attrs[6][termios.VTIME] = 0   # VTIME 0: poll() waits for VMIN bytes
+            termios.tcsetattr(fd, termios.TCSANOW, attrs)
+        except (termios.error, OSError):
+            pass                          # not a tty: wake on every byte
+
+    def _read_loop_fd(self, fd: int) -> None:
+        self._set_vmin(fd)
+        poller = select.poll()
+        poller.register(fd, select.POLLIN | select.POLLERR | select.POLLHUP)
+        poller.register(self._wake_r, select.POLLIN)
+        while not self._stop.is_set():
+            try:
+                events = poller.poll(POLL_TIMEOUT_MS)
+            except InterruptedError:
+                continue
+            if not events:
+                continue
+            data = None
+            for efd, _ in events:
+                if efd != fd:
+                    continue
+                try:
+                    data = os.read(fd, _READ_SIZE)
+                except BlockingIOError:
+                    data = None
+                except OSError as exc:
+                    if not self._stop.is_set():
+                        self.last_error = f'read failed: {exc}'
+                    return
+                if data == b'':
+                    # readable but no data: the device went away (pyserial says the same)
+                    if not self._stop.is_set():
+                        self.last_error = 'read failed: device disconnected or gone'
+                    return
+            if data:
+                self._deliver(data)
+
+    def _read_loop_generic(self, port) -> None:
         while not self._stop.is_set():
             try:
                 waiting = port.in_waiting
@@ -179,11 +274,5 @@ class SerialTransport:
                 if not self._stop.is_set():
                     self.last_error = f'read failed: {exc}'
                 return
-            if not data:
-                continue
-            self.bytes_in += len(data)
-            try:
-                self._on_data(bytes(data))
-            except Exception as exc:  # noqa: BLE001 - count, keep reading
-                self.callback_errors += 1
-                self.last_error = f'on_data failed: {exc!r}'
+            if data:
+                self._deliver(bytes(data))

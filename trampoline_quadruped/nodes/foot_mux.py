@@ -5,6 +5,15 @@ Publishes once per IMU tick: as soon as the three generator outputs carrying tha
 stamp are in, or ``input_deadline`` after the IMU sample with the latest ones (counted as
 late). A stale input, a non-finite value or too much tilt latches the safe stance
 (reported as ERROR on /diagnostics) until ``~/reset`` (std_srvs/Trigger).
+
+Staleness is judged by a watchdog timer every ``WATCHDOG_PERIOD_S`` from the time since
+each input was last received. When the watchdog itself ran late (this process did not
+run for more than ``STALL_PERIODS`` periods: a garbage collection, the OS scheduler, a
+busy core), the inputs that arrived meanwhile are still queued behind it, so that one
+check is skipped (counted as a stall, with the longest one, on /diagnostics) and the next
+one, a period later, decides; two checks in a row are never skipped. A dead input is
+still caught within ``stale_timeout`` + 2 periods; a stalled controller alone never
+latches the stance (measured: a 35 ms collection did, mid-hop, before).
 """
 import sys
 from typing import Dict, Optional
@@ -26,8 +35,11 @@ from ..ros.spin import run_node
 from ..ros.tick_node import robot_from_values
 
 TOPICS = {'gait': GAIT_FEET, 'balance': BALANCE_OFFSETS, 'motion': MOTION_OFFSETS}
-#: how often the stale check runs when no IMU sample comes (node clock)
+#: how often the stale check runs (node clock)
 WATCHDOG_PERIOD_S = 0.01
+#: a watchdog run later than this many periods after the previous one is a stall of this
+#: process, not evidence about the inputs
+STALL_PERIODS = 2.0
 #: the stale check arms this long after every input has been heard once (start-up stalls
 #: of drivers and discovery are not faults; a stall after that is)
 ARM_DELAY_S = 0.5
@@ -46,7 +58,10 @@ class FootMux(Node):
         self.last_rx_ns: Dict[str, Optional[int]] = {'imu': None, **dict.fromkeys(INPUTS)}
         self._seen_since_ns: Optional[int] = None
         self.counters = {'published': 0, 'imu_rejected': 0, 'inputs_rejected': 0,
-                         'waiting_ticks': 0, 'safe_ticks': 0}
+                         'waiting_ticks': 0, 'safe_ticks': 0, 'stalls': 0}
+        self.max_stall_ms = 0.0
+        self._last_watchdog_ns: Optional[int] = None
+        self._skipped_check = False
         self.last_error = ''
         self._pub = self.create_publisher(PolygonStamped, FOOT_POSITIONS, RELIABLE)
         self._encoder = cdr.PolygonEncoder('base_link')
@@ -130,7 +145,6 @@ class FootMux(Node):
         if self.assembler.pending is not None:
             self._publish()                          # the previous tick never completed
         self.assembler.imu(stamp_ns)
-        self._check_stale()
         if self.core.latched or self.assembler.ready():
             self._publish()
         else:
@@ -142,6 +156,16 @@ class FootMux(Node):
             self._publish()
 
     def _watchdog(self) -> None:
+        now = self._now_ns()
+        last, self._last_watchdog_ns = self._last_watchdog_ns, now
+        gap_ns = now - last if last is not None else 0
+        if gap_ns > STALL_PERIODS * WATCHDOG_PERIOD_S * 1e9 and not self._skipped_check:
+            # This process did not run for a while: what arrived meanwhile is still queued.
+            self._skipped_check = True
+            self.counters['stalls'] += 1
+            self.max_stall_ms = max(self.max_stall_ms, gap_ns * 1e-6)
+            return
+        self._skipped_check = False
         was = self.core.latched
         self._check_stale()
         if self.core.latched and not was and self.rpy is not None:
@@ -181,6 +205,7 @@ class FootMux(Node):
         values.update(self.core.counters)
         values.update({f'assembler_{k}': v for k, v in self.assembler.counters.items()})
         values['latched'] = self.core.latched
+        values['max_stall_ms'] = round(self.max_stall_ms, 1)
         if self.core.latched:
             return diag.ERROR, f'SAFE STANCE: {self.core.reason}', values
         if not self._all_seen():

@@ -6,9 +6,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
+from ..core.legs import LEGS
 from ..hw import foot_switch_protocol as fsp
 from ..hw.transport import SerialTransport
-from ..ros.conversions import contacts_to_msg
+from ..ros import cdr
 from ..ros.diagnostics import Diagnostics, ERROR, OK
 from ..ros.params import ParamBinding
 from ..ros.qos import FOOT_CONTACTS, SENSOR
@@ -39,8 +40,11 @@ class FootSwitchDriver(Node):
         self._last_frame_mono = None
         self.published = 0
         self.pub = self.create_publisher(JointState, FOOT_CONTACTS, SENSOR)
+        self._encoder = cdr.JointStateEncoder(LEGS)
+        # Wake the reader once a whole frame is there (not per byte or USB packet).
         self.transport = SerialTransport(p['port'], p['baud'], self._on_data,
-                                         on_connect=self._on_connect, name=NAME)
+                                         on_connect=self._on_connect, name=NAME,
+                                         min_read=fsp.FRAME_LEN)
         self._timer = self.create_timer(1.0 / p['publish_rate'], self._periodic,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diagnostics = Diagnostics(self, 'foot switches', self._status,
@@ -84,7 +88,8 @@ class FootSwitchDriver(Node):
             self._publish(state)
 
     def _publish(self, state) -> None:
-        self.pub.publish(contacts_to_msg(state, self.get_clock().now().to_msg()))
+        sec, nsec = cdr.split_ns(self.get_clock().now().nanoseconds)
+        self.pub.publish(self._encoder.encode(sec, nsec, [1.0 if c else 0.0 for c in state]))
         self.published += 1
 
     def _status(self):

@@ -7,7 +7,7 @@ from sensor_msgs.msg import Imu
 
 from ..hw import witmotion
 from ..hw.transport import SerialTransport
-from ..ros.conversions import ns_to_stamp
+from ..ros import cdr
 from ..ros.diagnostics import Diagnostics, ERROR, OK, WARN
 from ..ros.params import ParamBinding
 from ..ros.qos import IMU, SENSOR
@@ -43,14 +43,19 @@ class ImuDriver(Node):
             witmotion.configure_commands(p['device_rate'], p['device_baud'] or None,
                                          p['orientation_source'])
         self.pub = self.create_publisher(Imu, IMU, SENSOR)
+        self._encoder = cdr.ImuEncoder(p['frame_id'], (
+            _cov(p['orientation_variance']), _cov(p['angular_velocity_variance']),
+            _cov(p['linear_acceleration_variance'])))
         self.published = 0
         self._last_stamp_ns = 0
         self._last_sample_mono = None
         self._rate_t0 = time.monotonic()
         self._rate_n = 0
         self.rate_hz = 0.0
+        # Wake the reader once a whole frame is there (not per byte or USB packet).
         self.transport = SerialTransport(p['port'], p['baud'], self._on_data,
-                                         on_connect=self._on_connect, name=NAME)
+                                         on_connect=self._on_connect, name=NAME,
+                                         min_read=witmotion.FRAME_LEN)
         self.diagnostics = Diagnostics(self, 'serial IMU', self._status,
                                        hardware_id=p['port'])
         self.transport.start()
@@ -85,20 +90,12 @@ class ImuDriver(Node):
             self._publish(self.mounting.apply(s), t)
 
     def _publish(self, s: witmotion.ImuSample, stamp_ns: int) -> None:
-        p = self.params.values
-        msg = Imu()
-        msg.header.stamp = ns_to_stamp(stamp_ns)
-        msg.header.frame_id = p['frame_id']
-        x, y, z, w = (float(v) for v in s.quat)
-        msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = x, y, z, w
-        (msg.angular_velocity.x, msg.angular_velocity.y,
-         msg.angular_velocity.z) = (float(v) for v in s.gyro)
-        (msg.linear_acceleration.x, msg.linear_acceleration.y,
-         msg.linear_acceleration.z) = (float(v) for v in s.accel)
-        msg.orientation_covariance = _cov(p['orientation_variance'])
-        msg.angular_velocity_covariance = _cov(p['angular_velocity_variance'])
-        msg.linear_acceleration_covariance = _cov(p['linear_acceleration_variance'])
-        self.pub.publish(msg)
+        sec, nsec = cdr.split_ns(stamp_ns)
+        # Serialized by ros/cdr.py (the same bytes rclpy would send, without its per-field
+        # conversion of three covariance arrays per sample).
+        self.pub.publish(self._encoder.encode(sec, nsec, [float(v) for v in s.quat],
+                                              [float(v) for v in s.gyro],
+                                              [float(v) for v in s.accel]))
         self.published += 1
         self._last_sample_mono = time.monotonic()
         self._rate_n += 1

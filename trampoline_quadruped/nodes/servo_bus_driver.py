@@ -17,7 +17,8 @@ from ..core.legs import JOINT_NAMES
 from ..core.robot import load_robot_config
 from ..hw import servo_bus
 from ..hw.bus_client import ServoBusClient
-from ..ros.conversions import polygon_to_array
+from ..ros import cdr
+from ..ros.conversions import polygon_from_raw
 from ..ros.diagnostics import Diagnostics, ERROR, OK, WARN
 from ..ros.params import ParamBinding
 from ..ros.qos import FOOT_POSITIONS, JOINT_STATES, RELIABLE
@@ -74,7 +75,9 @@ class ServoBusDriver(Node):
         self.rtt_ms = []
 
         self.pub = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
-        self.create_subscription(PolygonStamped, FOOT_POSITIONS, self._on_feet, RELIABLE)
+        self.create_subscription(PolygonStamped, FOOT_POSITIONS, self._on_feet, RELIABLE,
+                                 raw=True)
+        self._js_encoders = {}     # names present -> cdr.JointStateEncoder
         self.create_service(Trigger, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.bus = ServoBusClient(p['port'], p['baud'], protocol, on_connect=self._on_connect,
@@ -93,12 +96,16 @@ class ServoBusDriver(Node):
         self.get_logger().warning(f'/foot_positions rejected: {why}',
                                   throttle_duration_sec=1.0)
 
-    def _on_feet(self, msg: PolygonStamped) -> None:
-        if msg.header.frame_id not in ('', 'base_link'):
-            self._reject(f'frame {msg.header.frame_id!r} is not base_link')
+    def _on_feet(self, buf: bytes) -> None:
+        try:
+            _, frame, feet = polygon_from_raw(buf)
+        except ValueError as exc:
+            self._reject(str(exc))
+            return
+        if frame not in ('', 'base_link'):
+            self._reject(f'frame {frame!r} is not base_link')
             return
         try:
-            feet = polygon_to_array(msg)
             ticks, ik = self.map.feet_to_ticks(feet)
         except (ValueError, OverflowError) as exc:
             self._reject(str(exc))
@@ -289,15 +296,17 @@ class ServoBusDriver(Node):
             return
         q = self.map.ticks_to_q(np.nan_to_num(self.present, nan=0.0)).reshape(-1)
         qd = self.map.ticks_per_s_to_rad(self.velocity)
-        known = ~np.isnan(self.present)
-        msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.name = [n for n, k in zip(JOINT_NAMES, known) if k]
-        msg.position = [float(v) for v, k in zip(q, known) if k]
-        msg.velocity = [float(v) for v, k in zip(qd, known) if k]
-        msg.effort = [float(v) * float(d) for v, d, k in
-                      zip(self.effort, self.map.direction, known) if k]
-        self.pub.publish(msg)
+        known = tuple(bool(k) for k in ~np.isnan(self.present))
+        enc = self._js_encoders.get(known)
+        if enc is None:
+            enc = self._js_encoders[known] = cdr.JointStateEncoder(
+                [n for n, k in zip(JOINT_NAMES, known) if k])
+        sec, nsec = cdr.split_ns(self.get_clock().now().nanoseconds)
+        self.pub.publish(enc.encode(
+            sec, nsec, [float(v) for v, k in zip(q, known) if k],
+            [float(v) for v, k in zip(qd, known) if k],
+            [float(v) * float(d) for v, d, k in zip(self.effort, self.map.direction, known)
+             if k]))
 
     # -- diagnostics ---------------------------------------------------------------------
     def _status(self):

@@ -8,6 +8,7 @@ loop of ``spin_once(0)`` calls was a fifth of a hardware run's main thread), whi
 loop. :class:`Spinner` runs it in slices; every node and ``trampoline run`` spin through
 it (:func:`spin_nodes`), checking their stop conditions between slices.
 """
+import gc
 import signal
 import sys
 import threading
@@ -104,6 +105,20 @@ def spin_nodes(nodes: Iterable, context=None, stop: Optional[threading.Event] = 
         executor.shutdown()
 
 
+def freeze_startup_objects() -> None:
+    """
+    Collect once, then move every object alive after start-up out of the collector's reach.
+
+    A full (generation 2) collection walks every tracked object: with rclpy, numpy and
+    pybullet loaded that took 35 ms in a hardware run, longer than the mux's 30 ms stale
+    limit, and latched the safe stance. Objects made while building the nodes live as long
+    as the process; ``gc.freeze()`` (Python 3.7+) keeps later collections to what the
+    control loop itself allocates.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run_node(factory: Callable, args=None) -> int:
     """
     Run a one-node executable (the body of ``main()``): init, build, spin, clean up.
@@ -124,6 +139,7 @@ def run_node(factory: Callable, args=None) -> int:
     node = None
     try:
         node = factory()
+        freeze_startup_objects()
         spin_nodes([node], stop=stop)
     except KeyboardInterrupt:
         pass
