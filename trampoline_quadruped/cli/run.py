@@ -257,6 +257,7 @@ def _extra_in_process(nodes, t_wall0) -> dict:
     extra = {'wall_s': time.monotonic() - t_wall0}
     if bridge is not None:
         extra.update(rtf=float(bridge.rtf), missed_ticks=int(bridge.missed_ticks),
+                     late_steps=int(bridge.late_steps),
                      sim_ticks=int(bridge.ticks), tipped_truth=bool(bridge.tipped),
                      sim_time_s=float(bridge.sim_time_s))
     mux = nodes['foot_mux']
@@ -319,6 +320,8 @@ def _report(args, summary: dict) -> int:
         ('missed ticks', summary.get('missed_ticks'), ''),
         ('late mux ticks', summary.get('late_ticks'), ''),
     ]
+    if summary.get('late_steps'):
+        rows.append(('realtime late steps', summary.get('late_steps'), ''))
     print(f'\ntrampoline run --mode {args.mode}: {summary.get("duration_s", 0.0):.1f} s, '
           f'{summary.get("samples", 0)} ticks; summary from '
           f't = {summary.get("summary_from_s", 0.0):.1f} s (hop build-up skipped)')
@@ -408,6 +411,7 @@ def _run_processes(args, files: List[str]) -> int:
         _stop_children(procs)
         extra = {'wall_s': time.monotonic() - t_wall0}
         for node, key, name in (('sim_bridge', 'missed_ticks', 'missed_ticks'),
+                                ('sim_bridge', 'late_steps', 'late_steps'),
                                 ('sim_bridge', 'rtf', 'rtf'),
                                 ('foot_mux', 'assembler_late_ticks', 'late_ticks'),
                                 ('foot_mux', 'latched', 'safe_stance')):

@@ -16,9 +16,11 @@ Lockstep (default), a state machine that never blocks in a callback:
    republished without counting (the graph is still connecting) for up to
    ``startup_grace``.
 
-``realtime``: a steady timer steps one tick per ``control_dt`` of wall time with the latest
-command (ticks whose own answer had not come are counted missed). Same seed, same
-commands -> same run.
+``realtime``: ticks are due on absolute wall-clock deadlines ``t0 + k * control_dt`` (a
+steady timer; no drift, no per-tick sleep error). At its deadline a tick is stepped if its
+answer is in; otherwise it waits for the answer and is stepped when that arrives (counted
+``late_steps``), but never past the next deadline: then it is stepped with the latest
+command and counted missed. Same seed, same commands -> same run (lockstep).
 """
 import sys
 import time
@@ -88,6 +90,8 @@ class SimBridge(Node):
         self.frame_imu = v['imu_frame_id']
         self.ticks = 0              # ticks stepped
         self.missed_ticks = 0
+        self.late_steps = 0         # realtime: stepped after the deadline, with the answer
+        self._due = False           # realtime: the deadline passed, waiting for the answer
         self.answered_ticks = 0
         self.rejected = 0
         self.stale_answers = 0
@@ -161,6 +165,7 @@ class SimBridge(Node):
             msg = f'running, {self.missed_ticks} missed ticks'
         return level, msg, {
             'ticks': self.ticks, 'missed_ticks': self.missed_ticks,
+            'late_steps': self.late_steps,
             'answered_ticks': self.answered_ticks, 'rejected_commands': self.rejected,
             'stale_answers': self.stale_answers, 'rtf': self.rtf,
             'sim_time_s': self.sim_time_s, 'tipped': self.tipped,
@@ -187,10 +192,16 @@ class SimBridge(Node):
                 self._wall_first = now
                 self._publish_tick()
                 return
-            if self._latest_cmd_ns != self._t_ns():
-                self.missed_ticks += 1
-            self._step()
-            self._publish_tick()
+            if self._latest_cmd_ns == self._t_ns():
+                self._step()                    # answered before its deadline
+                self._publish_tick()
+            elif self._due:
+                self.missed_ticks += 1          # a whole period without its answer
+                self._due = False
+                self._step()
+                self._publish_tick()
+            else:
+                self._due = True                # step when the answer arrives (_on_feet)
             return
         if not self._waiting:
             if not self._connected and not self._graph_ready() \
@@ -222,6 +233,11 @@ class SimBridge(Node):
         if self.realtime:
             self._latest_cmd, self._latest_cmd_ns = feet, ns
             self.world.command(feet)
+            if self._due and ns == self._t_ns():
+                self._due = False
+                self.late_steps += 1
+                self._step()
+                self._publish_tick()
             return
         if not self._waiting or ns != self._t_ns():
             self.stale_answers += 1  # a late answer to a missed tick: ignored

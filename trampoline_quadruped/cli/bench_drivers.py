@@ -1,7 +1,7 @@
 """
 Rates and latencies of the real driver nodes against simulated devices.
 
-``python -m trampoline_quadruped.hw.bench [--seconds 5]``. The simulators run in a child
+``python -m trampoline_quadruped.cli.bench_drivers [--seconds 5]``. The simulators run in a child
 process (so they do not share the GIL with the drivers), the drivers and a listener in
 this one; both use CLOCK_MONOTONIC, so latencies compare across the processes. Prints
 numbers; asserts nothing.
@@ -13,7 +13,7 @@ import time
 
 
 def _devices(conn, seconds):
-    from .simulators import ImuSimulator, ServoBusSimulator
+    from ..hw.simulators import ImuSimulator, ServoBusSimulator
     imu = ImuSimulator(200.0).start()
     imu.counter_in_gyro_z = True
     bus = ServoBusSimulator().start()
@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     from ..ros.conversions import array_to_polygon
     from ..ros.qos import RELIABLE, SENSOR
     from ..ros.spin import spin_nodes
-    from .servo_bus import ServoMap
+    from ..hw.servo_bus import ServoMap
 
     rclpy.init()
     imu = ImuDriver(parameter_overrides=[Parameter('port', value=imu_path)])

@@ -1,0 +1,722 @@
+"""
+``trampoline bench``: where the 5 ms tick goes, against a bare rclpy baseline, in one run.
+
+Sections (all figures from one run on one machine, so every figure is also a ratio):
+
+- ``baseline``: a bare rclpy graph with the controller graph's topology (a 200 Hz source
+  of Imu + JointState, three relays, a mux relay, a sink; typed messages, the project's
+  executor), in one process and one process per node: latency p50 / p99 / max.
+- ``controller``: the real gait, balance, motion generators and foot_mux fed by the same
+  source: latency from the source stamp to ``/foot_positions``, late mux ticks, and the
+  ratio to the baseline, both layouts.
+- ``hardware``: ``trampoline run --mode hardware`` against the simulated devices (in their
+  own process), one process and separate processes: late ticks, latches, CPU % per
+  process from /proc.
+- ``twin``: lockstep real-time factor through the graph with and without the recorder
+  and in separate processes, the realtime twin (recorder and teleop_keyboard running),
+  the ROS-free closed loop, and physics alone (pybullet stepping with a fixed command).
+- ``recorder``: the highest message rate the recorder sustains with zero loss.
+
+JSON keys are documented in docs/PERFORMANCE.md. Nothing here asserts: it measures.
+"""
+import datetime
+import fcntl
+import json
+import os
+from pathlib import Path
+import platform
+import pty
+import signal
+import subprocess
+import sys
+import tempfile
+import termios
+import time
+from typing import Dict, List, Optional, Sequence
+
+ROOT = Path(__file__).resolve().parents[2]
+SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
+CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
+#: seconds per measurement: (quick, full)
+SECONDS = {
+    'latency': (4.0, 20.0), 'hardware': (10.0, 60.0), 'lockstep': (8.0, 20.0),
+    'realtime': (8.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
+    'recorder': (3.0, 10.0),
+}
+RECORDER_RATES_HZ = (200.0, 400.0, 800.0, 1600.0)
+#: the issue's targets on a 2-core machine: name -> (description, comparison, value)
+TARGETS = {
+    'hardware_one_latches': ('hardware, one process: latches', '==', 0),
+    'hardware_one_late_pct': ('hardware, one process: late ticks %', '<=', 0.1),
+    'hardware_one_cpu_pct': ('hardware, one process: drivers + controller CPU % of a core',
+                             '<=', 40.0),
+    'hardware_separate_latches': ('hardware, separate processes: latches', '==', 0),
+    'hardware_separate_late_pct': ('hardware, separate processes: late ticks %', '<=', 0.1),
+    'hardware_separate_cpu_pct': ('hardware, separate processes: drivers + controller CPU %',
+                                  '<=', 40.0),
+    'realtime_rtf': ('realtime twin (recorder, teleop): real-time factor', '>=', 0.99),
+    'realtime_missed_pct': ('realtime twin: missed ticks %', '<=', 0.1),
+    'realtime_flight_diff_pct': ('realtime twin: flight vs lockstep, %', '<=', 5.0),
+    'realtime_two_leg_landings': ('realtime twin: two-leg landings', '==', 0),
+    'lockstep_one_rtf': ('lockstep twin, one process: RTF', '>=', 3.0),
+    'lockstep_recorder_rtf': ('lockstep twin, one process + recorder: RTF', '>=', 2.5),
+    'lockstep_separate_rtf': ('lockstep twin, separate processes: RTF', '>=', 1.5),
+    'controller_p99_ratio_one': ('controller p99 / baseline p99, one process', '<=', 1.5),
+    'closed_loop_rtf': ('closed loop without ROS: RTF', '>=', 8.0),
+}
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        'bench', help='measure the control tick against a bare rclpy baseline',
+        description=__doc__.split('\n')[1])
+    p.add_argument('--quick', action='store_true', help='short runs (under 2 minutes)')
+    p.add_argument('--json', metavar='PATH', help='write every figure as JSON')
+    p.add_argument('--only', metavar='SECTION[,SECTION]',
+                   help=f'run only these sections ({", ".join(SECTIONS)})')
+    p.set_defaults(func=run)
+
+
+# -- small helpers -------------------------------------------------------------------------
+class Progress:
+    """One live progress line on stderr."""
+
+    def __init__(self, total: int):
+        self.total, self.done, self.t0 = total, 0, time.monotonic()
+        self.label = ''
+
+    def step(self, label: str) -> None:
+        self.done += 1
+        self.label = label
+        self.show()
+
+    def show(self, extra: str = '') -> None:
+        el = time.monotonic() - self.t0
+        line = f'[bench {self.done}/{self.total} {el:5.0f} s] {self.label} {extra}'
+        sys.stderr.write('\r' + line[:100].ljust(100))
+        sys.stderr.flush()
+
+    def wait(self, seconds: float, poll=None) -> None:
+        """Sleep ``seconds`` showing the countdown; ``poll()`` True ends early."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if poll is not None and poll():
+                return
+            self.show(f'{end - time.monotonic():4.0f} s left')
+            time.sleep(min(0.5, max(0.0, end - time.monotonic())))
+
+
+def _stats_ms(values_ns: Sequence[int]) -> Dict[str, float]:
+    import numpy as np
+    if not len(values_ns):
+        return {'n': 0, 'p50_ms': None, 'p99_ms': None, 'max_ms': None}
+    v = np.asarray(values_ns, dtype=float) * 1e-6
+    return {'n': int(v.size), 'p50_ms': round(float(np.percentile(v, 50)), 3),
+            'p99_ms': round(float(np.percentile(v, 99)), 3), 'max_ms': round(float(v.max()), 3)}
+
+
+def _cpu_ticks(pid: int) -> Optional[int]:
+    try:
+        with open(f'/proc/{pid}/stat') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        return int(fields[11]) + int(fields[12])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _descendants(pid: int) -> List[int]:
+    """``pid`` and every process below it (from /proc)."""
+    parent: Dict[int, int] = {}
+    for d in os.listdir('/proc'):
+        if d.isdigit():
+            try:
+                with open(f'/proc/{d}/stat') as f:
+                    parent[int(d)] = int(f.read().rsplit(')', 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [c for c, pp in parent.items() if pp == p]
+    return out
+
+
+def _proc_name(pid: int) -> str:
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as f:
+            args = f.read().decode(errors='replace').split('\0')
+    except OSError:
+        return '?'
+    if pid == os.getpid():
+        return 'bench (source, sink)'
+    for i, a in enumerate(args):
+        if a.startswith('trampoline_quadruped.nodes.'):
+            return a.rsplit('.', 1)[1]
+        if a == 'trampoline_quadruped.cli.main':
+            return 'trampoline run'
+        if a == 'trampoline_quadruped.cli.bench_nodes':
+            return 'relay ' + ' '.join(args[i + 1:i + 3]).strip()
+        if a.startswith('trampoline_quadruped.'):
+            return a.rsplit('.', 1)[1]
+    return 'trampoline run' if 'run' in args else os.path.basename(args[0] or '?')
+
+
+class CpuSampler:
+    """CPU % of one core per process of a tree, between :meth:`start` and :meth:`stop`."""
+
+    def __init__(self, pid: int):
+        self.pid = pid
+        self.a: Dict[int, int] = {}
+        self.t_a = 0.0
+
+    def start(self) -> None:
+        self.a = {p: t for p in _descendants(self.pid)
+                  if (t := _cpu_ticks(p)) is not None}
+        self.t_a = time.monotonic()
+
+    def stop(self) -> Dict[str, float]:
+        hz = os.sysconf('SC_CLK_TCK')
+        dt = time.monotonic() - self.t_a
+        out: Dict[str, float] = {}
+        for p in _descendants(self.pid):
+            b = _cpu_ticks(p)
+            if b is None or p not in self.a:
+                continue
+            pct = 100.0 * (b - self.a[p]) / hz / dt
+            name = _proc_name(p)
+            nodes = ('gait', 'balance', 'motion', 'foot', 'imu', 'servo', 'sim', 'mcap')
+            if pct > 0.05 or name.startswith(nodes):
+                out[name] = round(out.get(name, 0.0) + pct, 1)
+        return out
+
+
+def _env(domain: Optional[int] = None) -> Dict[str, str]:
+    env = dict(os.environ)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    if domain is not None:
+        env['ROS_DOMAIN_ID'] = str(domain)
+    return env
+
+
+def _stop(procs: Sequence[subprocess.Popen], timeout_s: float = 10.0) -> None:
+    for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGKILL, 3.0)):
+        alive = [p for p in procs if p.poll() is None]
+        for p in alive:
+            try:
+                os.killpg(p.pid, sig)
+            except (ProcessLookupError, PermissionError):
+                pass
+        end = time.monotonic() + wait
+        for p in alive:
+            try:
+                p.wait(max(0.0, end - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def _spawn(cmd: List[str], log: Path, env=None) -> subprocess.Popen:
+    with open(log, 'wb') as f:
+        return subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, env=env or _env(),
+                                start_new_session=True, cwd=ROOT)
+
+
+def _config(name: str) -> str:
+    return str(ROOT / 'config' / name)
+
+
+# -- a, b: graph latency -------------------------------------------------------------------
+def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progress) -> dict:
+    """Source stamp -> sink latency of the baseline or the controller graph."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from . import bench_nodes as bn
+    from ..ros.monitor import RunMonitor
+    from ..ros.spin import freeze_startup_objects, make_executor, Spinner
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    procs: List[subprocess.Popen] = []
+    nodes = []
+    executor = None
+    try:
+        if kind == 'baseline':
+            source = bn.Source(bn.B_IMU, bn.B_CONTACTS, context=ctx)
+            sink = bn.Sink(bn.B_OUT, context=ctx)
+        else:
+            source = bn.Source(context=ctx)
+            sink = bn.Sink(context=ctx)
+        monitor = RunMonitor(context=ctx, parameter_overrides=[
+            Parameter('use_sim_time', value=False)])
+        params = ['--ros-args', '--params-file', _config('hopping.yaml')]
+        if layout == 'one':
+            if kind == 'baseline':
+                nodes = bn.baseline_nodes(ctx)
+            else:
+                import importlib
+
+                from .run import CLASSES
+                for name in CONTROLLER:
+                    cls = getattr(importlib.import_module(f'trampoline_quadruped.nodes.{name}'),
+                                  CLASSES[name])
+                    nodes.append(cls(context=ctx, cli_args=params))
+        else:
+            if kind == 'baseline':
+                cmds = [[sys.executable, '-m', 'trampoline_quadruped.cli.bench_nodes',
+                         'relay', n] for n in bn.RELAYS]
+                cmds.append([sys.executable, '-m', 'trampoline_quadruped.cli.bench_nodes',
+                             'mux'])
+            else:
+                cmds = [[sys.executable, '-m', f'trampoline_quadruped.nodes.{n}'] + params
+                        for n in CONTROLLER]
+            procs = [_spawn(c, tmp / f'{kind}-{i}.log') for i, c in enumerate(cmds)]
+        executor = make_executor(ctx)
+        for n in [source, sink, monitor] + nodes:
+            executor.add_node(n)
+        spinner = Spinner(executor, sink)
+        freeze_startup_objects()
+        sink.active = True
+        end = time.monotonic() + 30.0
+        while len(sink.latency_ns) < 200 and time.monotonic() < end:
+            spinner.spin()
+            progress.show('connecting')
+        settle = time.monotonic() + 1.0           # the mux arms its stale check at 0.5 s
+        while time.monotonic() < settle:
+            spinner.spin()
+        mux = next((n for n in nodes if n.get_name() == 'foot_mux'), None)
+
+        def late() -> Optional[int]:
+            if mux is not None:
+                return int(mux.assembler.counters['late_ticks'])
+            v = monitor.diag_value('foot_mux', 'assembler_late_ticks')
+            return None if v is None else int(float(v))
+
+        late0 = late()
+        sink.latency_ns.clear()
+        source.sent.clear()
+        source.active = True
+        cpu = CpuSampler(os.getpid())
+        cpu.start()
+        c0 = time.process_time()
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            spinner.spin()
+            progress.show(f'{end - time.monotonic():4.0f} s left')
+        source.active = False
+        cpu_self = 100.0 * (time.process_time() - c0) / seconds
+        cpu_procs = cpu.stop()
+        tail = time.monotonic() + 1.5
+        while time.monotonic() < tail:
+            spinner.spin()
+        late1 = late()
+        lat = [sink.latency_ns[s] for s in source.sent if s in sink.latency_ns]
+        out = {'layout': layout, 'seconds': seconds, 'sent': len(source.sent),
+               'received': len(lat), **_stats_ms(lat),
+               'bench_process_cpu_pct': round(cpu_self, 1)}
+        if procs:
+            out['node_processes_cpu_pct'] = cpu_procs
+        if kind == 'controller':
+            out['late_ticks'] = (late1 - late0) if None not in (late0, late1) else None
+        return out
+    finally:
+        _stop(procs)
+        if executor is not None:
+            executor.shutdown()
+        for n in nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+# -- c: hardware path ----------------------------------------------------------------------
+def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress) -> dict:
+    ports = tmp / f'ports-{layout}.yaml'
+    sims = _spawn([sys.executable, '-m', 'trampoline_quadruped.hw.simulators',
+                   '--ports-yaml', str(ports)], tmp / f'sims-{layout}.log')
+    procs = [sims]
+    try:
+        progress.wait(20.0, poll=ports.exists)
+        if not ports.exists():
+            return {'error': 'the device simulators did not start'}
+        time.sleep(0.5)
+        summary = tmp / f'hw-{layout}.json'
+        warm = 6.0
+        cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
+               'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
+               '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
+               '--quiet', '--summary-json', str(summary)]
+        if layout == 'separate':
+            cmd.append('--separate-processes')
+        graph = _spawn(cmd, tmp / f'hw-{layout}.log')
+        procs.insert(0, graph)
+        progress.wait(warm)
+        cpu, cpu_sims = CpuSampler(graph.pid), CpuSampler(sims.pid)
+        cpu.start()
+        cpu_sims.start()
+        progress.wait(seconds - 1.0, poll=lambda: graph.poll() is not None)
+        per_proc = cpu.stop()
+        sims_cpu = sum(cpu_sims.stop().values())
+        try:
+            graph.wait(seconds + 60.0)
+        except subprocess.TimeoutExpired:
+            return {'error': 'trampoline run --mode hardware did not finish'}
+        if not summary.exists():
+            return {'error': f'no summary (exit {graph.returncode}); log {tmp}'}
+        s = json.loads(summary.read_text())
+        ticks = int(s.get('samples') or 0)
+        late = int(s.get('late_ticks') or 0)
+        observer = per_proc.pop('trampoline run', 0.0) if layout == 'separate' else 0.0
+        return {'layout': layout, 'seconds': seconds, 'ticks': ticks, 'late_ticks': late,
+                'late_pct': round(100.0 * late / ticks, 3) if ticks else None,
+                'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
+                'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
+                'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}
+    finally:
+        _stop(procs)
+
+
+# -- d: the twin ---------------------------------------------------------------------------
+def _teleop() -> subprocess.Popen:
+    """teleop_keyboard in a pty of its own (it needs a terminal), publishing zero Twists."""
+    master, slave = pty.openpty()
+
+    def _own_terminal():
+        os.setsid()
+        fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+    exe = os.path.join(os.path.dirname(sys.executable), 'teleop_keyboard')
+    cmd = [sys.executable, '-m', 'trampoline_quadruped.nodes.teleop_keyboard']
+    if os.path.exists(exe):
+        cmd = [exe]
+    p = subprocess.Popen(cmd, stdin=slave, stdout=slave, stderr=slave, close_fds=True,
+                         preexec_fn=_own_terminal, env=_env(), cwd=ROOT)
+    os.close(slave)
+    os.set_blocking(master, False)
+    p._pty_master = master  # noqa: SLF001 - kept open while it runs, closed in _twin
+    return p
+
+
+def _sim_run(name: str, seconds: float, tmp: Path, progress: Progress, extra=()) -> dict:
+    summary = tmp / f'{name}.json'
+    cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode', 'sim',
+           '--params', _config('hopping.yaml'), '--duration', str(seconds), '--quiet',
+           '--summary-json', str(summary), *extra]
+    p = _spawn(cmd, tmp / f'{name}.log')
+    try:
+        progress.wait(seconds * 3 + 60.0, poll=lambda: p.poll() is not None)
+    finally:
+        _stop([p])
+    if not summary.exists():
+        return {'error': f'no summary (exit {p.returncode}); log {tmp / (name + ".log")}'}
+    s = json.loads(summary.read_text())
+    ticks = int(s.get('sim_ticks') or s.get('samples') or 0)
+    missed = s.get('missed_ticks')
+    return {'seconds': seconds, 'rtf': s.get('rtf'), 'ticks': ticks, 'missed_ticks': missed,
+            'late_steps': s.get('late_steps'),
+            'missed_pct': (round(100.0 * missed / ticks, 3) if ticks and missed is not None
+                           else None),
+            'late_mux_ticks': s.get('late_ticks'), 'stance_s': s.get('stance_s'),
+            'flight_s': s.get('flight_s'), 'two_leg_landings': s.get('two_leg_landings'),
+            'tipped': s.get('tipped'), 'wall_s': s.get('wall_s')}
+
+
+def _twin(quick: bool, tmp: Path, progress: Progress) -> dict:
+    q = 0 if quick else 1
+    out: Dict[str, object] = {}
+    lock = SECONDS['lockstep'][q]
+    progress.step('twin: lockstep, one process')
+    out['lockstep_one'] = _sim_run('lockstep-one', lock, tmp, progress)
+    progress.step('twin: lockstep, one process, recorder')
+    out['lockstep_recorder'] = _sim_run('lockstep-rec', lock, tmp, progress,
+                                        ('--record', str(tmp / 'lockstep.mcap')))
+    progress.step('twin: lockstep, separate processes')
+    out['lockstep_separate'] = _sim_run('lockstep-sep', lock, tmp, progress,
+                                        ('--separate-processes',))
+    progress.step('twin: realtime, recorder and teleop_keyboard')
+    teleop = _teleop()
+    try:
+        out['realtime'] = _sim_run('realtime', SECONDS['realtime'][q], tmp, progress,
+                                   ('--realtime', '--record', str(tmp / 'realtime.mcap')))
+    finally:
+        _stop([teleop])
+        os.close(teleop._pty_master)  # noqa: SLF001
+    progress.step('twin: closed loop without ROS, physics alone')
+    out['closed_loop'] = _closed_loop(SECONDS['closed_loop'][q])
+    out['physics'] = _physics(SECONDS['physics'][q])
+    return out
+
+
+def _closed_loop(seconds: float) -> dict:
+    from ..sim import closed_loop
+    rec = closed_loop.run(seconds, closed_loop.controller_params([_config('hopping.yaml')]))
+    return {'seconds': seconds, 'rtf': round(rec.rtf, 2),
+            'flight_s': rec.metrics.get('flight_s'), 'stance_s': rec.metrics.get('stance_s')}
+
+
+def _physics(seconds: float) -> dict:
+    """Step pybullet with a fixed command (the standing robot): the upper bound."""
+    from ..core.robot import load_robot_config
+    from ..sim.config import load_sim_config
+    from ..sim.world import World
+    robot, cfg = load_robot_config(), load_sim_config()
+    world = World(robot, cfg, seed=0)
+    try:
+        world.command(robot.nominal_stance)
+        world.step_ticks(int(0.5 / cfg.control_dt))
+        n = int(round(seconds / cfg.control_dt))
+        t0 = time.perf_counter()
+        world.step_ticks(n)
+        wall = time.perf_counter() - t0
+    finally:
+        world.close()
+    return {'seconds': seconds, 'rtf': round(n * cfg.control_dt / wall, 2),
+            'ms_per_tick': round(wall / n * 1e3, 3)}
+
+
+# -- e: recorder ---------------------------------------------------------------------------
+def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
+    """Highest per-topic rate on every contract topic that the recorder keeps whole."""
+    import rclpy
+    from rclpy.qos import QoSProfile
+
+    from ..recording.reader import bag_info
+    from ..ros import qos as contract
+
+    results = []
+    best = None
+    for rate in RECORDER_RATES_HZ:
+        bag = tmp / f'rec-{int(rate)}.mcap'
+        rec = _spawn([sys.executable, '-m', 'trampoline_quadruped.nodes.mcap_recorder',
+                      '--ros-args', '-p', f'output:={bag}', '-p', 'max_duration:=0.0'],
+                     tmp / f'rec-{int(rate)}.log')
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        node = rclpy.create_node('bench_recorder_source', context=ctx)
+        try:
+            pubs = []
+            for topic, (typ, prof) in contract.CONTRACT.items():
+                cls = _msg_class(typ)
+                qos = QoSProfile(depth=5000, reliability=prof.reliability,
+                                 durability=prof.durability)
+                pubs.append((node.create_publisher(cls, topic, qos), _sample(cls)))
+            end = time.monotonic() + 30.0
+            while time.monotonic() < end and not all(
+                    node.count_subscribers(t) > 0 for t in contract.CONTRACT):
+                progress.show(f'recorder: waiting for it to subscribe ({rate:.0f} Hz)')
+                time.sleep(0.1)
+            time.sleep(1.0)
+            n = int(seconds * rate)
+            period = 1.0 / rate
+            t0 = time.monotonic()
+            for k in range(n):
+                for pub, msg in pubs:
+                    pub.publish(msg)
+                delay = t0 + (k + 1) * period - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                if k % int(rate) == 0:
+                    progress.show(f'recorder: {rate * len(pubs):.0f} msg/s')
+            achieved = n * len(pubs) / (time.monotonic() - t0)
+            time.sleep(1.0)
+        finally:
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+            _stop([rec], timeout_s=20.0)
+        info = bag_info(bag)
+        topics = info.topics
+        recorded = sum(topics[t].count for t in contract.CONTRACT if t in topics)
+        published = n * len(contract.CONTRACT)
+        if '/diagnostics' in topics:
+            recorded -= max(0, topics['/diagnostics'].count - n)   # its own diagnostics
+        row = {'rate_hz_per_topic': rate, 'topics': len(contract.CONTRACT),
+               'msgs_per_s': round(achieved, 0), 'published': published,
+               'recorded': recorded, 'lost': published - recorded}
+        results.append(row)
+        if row['lost'] > 0:
+            break
+        best = row['msgs_per_s']
+    return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best}
+
+
+def _msg_class(typ: str):
+    import importlib
+    pkg, _, name = typ.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def _sample(cls):
+    msg = cls()
+    if hasattr(msg, 'header'):
+        msg.header.stamp.sec = 1
+    if cls.__name__ == 'JointState':
+        msg.name = ['LF', 'RF', 'LH', 'RH']
+        msg.position = [1.0, 0.0, 1.0, 0.0]
+    return msg
+
+
+# -- the command ---------------------------------------------------------------------------
+def _machine() -> dict:
+    model = platform.processor() or ''
+    try:
+        for line in Path('/proc/cpuinfo').read_text().splitlines():
+            if line.startswith('model name'):
+                model = line.split(':', 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {'cpu_model': model, 'cores': os.cpu_count(), 'python': platform.python_version(),
+            'platform': platform.platform(),
+            'load_avg_1min_at_start': round(os.getloadavg()[0], 2)}
+
+
+def _get(d, *keys):
+    for k in keys:
+        if not isinstance(d, dict) or d.get(k) is None:
+            return None
+        d = d[k]
+    return d
+
+
+def _targets(r: dict) -> Dict[str, dict]:
+    vals = {
+        'hardware_one_latches': _get(r, 'hardware', 'one', 'latches'),
+        'hardware_one_late_pct': _get(r, 'hardware', 'one', 'late_pct'),
+        'hardware_one_cpu_pct': _get(r, 'hardware', 'one', 'cpu_graph_pct'),
+        'hardware_separate_latches': _get(r, 'hardware', 'separate', 'latches'),
+        'hardware_separate_late_pct': _get(r, 'hardware', 'separate', 'late_pct'),
+        'hardware_separate_cpu_pct': _get(r, 'hardware', 'separate', 'cpu_graph_pct'),
+        'realtime_rtf': _get(r, 'twin', 'realtime', 'rtf'),
+        'realtime_missed_pct': _get(r, 'twin', 'realtime', 'missed_pct'),
+        'realtime_two_leg_landings': _get(r, 'twin', 'realtime', 'two_leg_landings'),
+        'lockstep_one_rtf': _get(r, 'twin', 'lockstep_one', 'rtf'),
+        'lockstep_recorder_rtf': _get(r, 'twin', 'lockstep_recorder', 'rtf'),
+        'lockstep_separate_rtf': _get(r, 'twin', 'lockstep_separate', 'rtf'),
+        'closed_loop_rtf': _get(r, 'twin', 'closed_loop', 'rtf'),
+    }
+    f_rt = _get(r, 'twin', 'realtime', 'flight_s')
+    f_ls = _get(r, 'twin', 'lockstep_one', 'flight_s')
+    vals['realtime_flight_diff_pct'] = (round(100.0 * abs(f_rt - f_ls) / f_ls, 2)
+                                        if f_rt and f_ls else None)
+    c, b = _get(r, 'controller', 'one', 'p99_ms'), _get(r, 'baseline', 'one', 'p99_ms')
+    vals['controller_p99_ratio_one'] = round(c / b, 2) if c and b else None
+    out = {}
+    for key, (label, op, target) in TARGETS.items():
+        v = vals.get(key)
+        met = None
+        if v is not None:
+            v = round(float(v), 3)
+            met = {'==': v == target, '<=': v <= target, '>=': v >= target}[op]
+        out[key] = {'label': label, 'value': v, 'target': f'{op} {target}', 'met': met}
+    return out
+
+
+def _ratios(r: dict) -> dict:
+    out = {}
+    for layout in ('one', 'separate'):
+        c = _get(r, 'controller', layout)
+        b = _get(r, 'baseline', layout)
+        if c and b:
+            for q in ('p50_ms', 'p99_ms', 'max_ms'):
+                if c.get(q) and b.get(q):
+                    out[f'controller_over_baseline_{layout}_{q[:-3]}'] = round(c[q] / b[q], 2)
+    lo, ph = _get(r, 'twin', 'lockstep_one', 'rtf'), _get(r, 'twin', 'physics', 'rtf')
+    cl = _get(r, 'twin', 'closed_loop', 'rtf')
+    if lo and ph:
+        out['lockstep_over_physics'] = round(lo / ph, 2)
+    if cl and ph:
+        out['closed_loop_over_physics'] = round(cl / ph, 2)
+    return out
+
+
+def _print(r: dict) -> None:
+    print('\ntrampoline bench' + (' --quick' if r['quick'] else ''), f"({r['date']}, "
+          f"{r['machine']['cpu_model']}, {r['machine']['cores']} cores)")
+    for kind in ('baseline', 'controller'):
+        for layout in ('one', 'separate'):
+            d = _get(r, kind, layout)
+            if d:
+                extra = f", late {d['late_ticks']}" if 'late_ticks' in d else ''
+                print(f'  {kind:10s} {layout:8s} latency p50 {d["p50_ms"]} / p99 {d["p99_ms"]}'
+                      f' / max {d["max_ms"]} ms ({d["received"]}/{d["sent"]}){extra}')
+    for key, v in r.get('ratios', {}).items():
+        print(f'  {key:46s} {v}')
+    for layout in ('one', 'separate'):
+        d = _get(r, 'hardware', layout)
+        if d and 'error' not in d:
+            print(f'  hardware {layout:8s} late {d["late_ticks"]}/{d["ticks"]} '
+                  f'latches {d["latches"]} graph CPU {d["cpu_graph_pct"]} % '
+                  f'(simulators {d["cpu_simulators_pct"]} %) {d["cpu_pct"]}')
+        elif d:
+            print(f'  hardware {layout}: {d["error"]}')
+    for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
+                'closed_loop', 'physics'):
+        d = _get(r, 'twin', key)
+        if d:
+            print(f'  twin {key:18s} ' + ', '.join(f'{k} {v}' for k, v in d.items()
+                                                   if k in ('rtf', 'missed_ticks', 'ticks',
+                                                            'flight_s', 'ms_per_tick',
+                                                            'error')))
+    d = _get(r, 'recorder')
+    if d:
+        print(f'  recorder max lossless {d["max_lossless_msgs_per_s"]} msg/s; runs '
+              + '; '.join(f"{x['msgs_per_s']:.0f}/s lost {x['lost']}" for x in d['runs']))
+    print('  targets:')
+    for key, t in r['targets'].items():
+        mark = {True: 'met', False: 'NOT MET', None: 'not measured'}[t['met']]
+        print(f'    {t["label"]:62s} {str(t["value"]):>8s} {t["target"]:>8s}  {mark}')
+
+
+def run(args) -> int:
+    only = SECTIONS
+    if args.only:
+        only = tuple(s.strip() for s in args.only.split(',') if s.strip())
+        bad = [s for s in only if s not in SECTIONS]
+        if bad:
+            print(f'trampoline bench: error: unknown section(s) {", ".join(bad)}; '
+                  f'choose from {", ".join(SECTIONS)}', file=sys.stderr)
+            return 2
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    q = 0 if args.quick else 1
+    steps = {'baseline': 2, 'controller': 2, 'hardware': 2, 'twin': 5, 'recorder': 1}
+    progress = Progress(sum(steps[s] for s in only))
+    r: dict = {'schema': 1, 'quick': bool(args.quick),
+               'date': datetime.datetime.now().isoformat(timespec='seconds'),
+               'command': 'trampoline bench' + (' --quick' if args.quick else ''),
+               'machine': _machine()}
+    interrupted = False
+    try:
+        with tempfile.TemporaryDirectory(prefix='trampoline_bench_') as d:
+            tmp = Path(d)
+            for kind in ('baseline', 'controller'):
+                if kind in only:
+                    r[kind] = {}
+                    for layout in ('one', 'separate'):
+                        progress.step(f'{kind}: {layout} process' +
+                                      ('' if layout == 'one' else 'es'))
+                        r[kind][layout] = _latency(kind, layout, SECONDS['latency'][q], tmp,
+                                                   progress)
+            if 'hardware' in only:
+                r['hardware'] = {}
+                for layout in ('one', 'separate'):
+                    progress.step(f'hardware: {layout} process' +
+                                  ('' if layout == 'one' else 'es'))
+                    r['hardware'][layout] = _hardware(layout, SECONDS['hardware'][q], tmp,
+                                                      progress)
+            if 'twin' in only:
+                r['twin'] = _twin(bool(args.quick), tmp, progress)
+            if 'recorder' in only:
+                progress.step('recorder')
+                r['recorder'] = _recorder(SECONDS['recorder'][q], tmp, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+        print('\ntrampoline bench: interrupted; figures so far:', file=sys.stderr)
+    sys.stderr.write('\n')
+    r['ratios'] = _ratios(r)
+    r['targets'] = _targets(r)
+    r['wall_s'] = round(time.monotonic() - progress.t0, 1)
+    _print(r)
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(r, indent=2, sort_keys=True))
+        print(f'  json: {args.json}')
+    return 130 if interrupted else 0
