@@ -226,21 +226,27 @@ class World:
         """Advance one control tick (``cfg.substeps`` physics steps)."""
         pb = self.pb
         n = self.cfg.substeps
-        acc = np.zeros(4)
+        acc = [0.0, 0.0, 0.0, 0.0]
         body_contact = False
         v0 = np.array(pb.getBaseVelocity(self.body)[0])
         thr = self.cfg.contact_threshold
-        hold = self.cfg.contact_debounce
+        hold = self.cfg.contact_debounce - 1e-9
         dt = self.cfg.physics_dt
+        # Plain lists inside the substep loop (numpy scalar indexing was most of its
+        # Python time); the arrays are written back once per tick.
+        switch, pending = self.switch.tolist(), self._pending.tolist()
+        foot_of_link = self._foot_of_link
+        t_phys = self._t_phys
+        body = self.body
         for _ in range(n):
             self.bed.apply_springs()
-            if self._push_until > self._t_phys:
-                pb.applyExternalTorque(self.body, -1, list(self._push_torque), pb.WORLD_FRAME)
+            if self._push_until > t_phys:
+                pb.applyExternalTorque(body, -1, list(self._push_torque), pb.WORLD_FRAME)
             pb.stepSimulation()
-            self._t_phys += dt
+            t_phys += dt
             step_f = [0.0, 0.0, 0.0, 0.0]
-            for pt in pb.getContactPoints(bodyA=self.body):
-                leg = self._foot_of_link.get(pt[3])
+            for pt in pb.getContactPoints(bodyA=body):
+                leg = foot_of_link.get(pt[3])
                 if leg is not None:
                     step_f[leg] += pt[9]
                 elif pt[3] == -1:
@@ -251,14 +257,17 @@ class World:
                 # the switch: raw = force over the threshold; a change is reported once the
                 # new raw state has lasted ``contact_debounce``
                 raw = f > thr
-                if raw == self.switch[i]:
-                    self._pending[i] = -1.0
-                elif self._pending[i] < 0.0:
-                    self._pending[i] = self._t_phys
-                if self._pending[i] >= 0.0 and self._t_phys - self._pending[i] >= hold - 1e-9:
-                    self.switch[i] = raw
-                    self._pending[i] = -1.0
-        self.forces = acc / n
+                if raw == switch[i]:
+                    pending[i] = -1.0
+                elif pending[i] < 0.0:
+                    pending[i] = t_phys
+                if pending[i] >= 0.0 and t_phys - pending[i] >= hold:
+                    switch[i] = raw
+                    pending[i] = -1.0
+        self._t_phys = t_phys
+        self.switch[:] = switch
+        self._pending[:] = pending
+        self.forces = np.array(acc) / n
         self._body_contact = body_contact
         v1 = np.array(pb.getBaseVelocity(self.body)[0])
         self._accel_world = (v1 - v0) / (n * self.cfg.physics_dt)
