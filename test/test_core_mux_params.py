@@ -86,6 +86,34 @@ def test_tick_assembler_matches_stamps_and_counts_late():
                           'missing_inputs': 0, 'stray': 1, 'superseded': 0}
 
 
+def test_tick_assembler_serves_back_to_back_imu_samples_with_their_own_outputs():
+    # Two IMU samples read in one go: both ticks wait, and each is completed by the outputs
+    # carrying its stamp (queued behind the second sample), not by the previous tick's.
+    a = TickAssembler(max_pending=2)
+    a.imu(100)
+    a.imu(105)
+    assert a.pending == 100 and a.n_pending == 2 and a.full()
+    for name in ('gait', 'balance', 'motion'):
+        a.add(name, 100, np.full((4, 3), 1.0))
+    assert a.ready()
+    stamp, got = a.take()
+    assert stamp == 100 and got['gait'][0, 0] == 1.0
+    assert not a.ready() and a.pending == 105
+    for name in ('gait', 'balance', 'motion'):
+        a.add(name, 105, np.full((4, 3), 2.0))
+    stamp, got = a.take()
+    assert stamp == 105 and all(v[0, 0] == 2.0 for v in got.values())
+    assert a.counters['complete'] == 2 and a.counters['late_ticks'] == 0
+    a.imu(110)
+    a.imu(115)
+    a.imu(120)                                   # over max_pending: 110 is superseded
+    assert a.pending == 115 and a.counters['superseded'] == 1
+    a.imu(50)                                    # time went back: start over
+    assert a.pending == 50 and a.n_pending == 1 and a.counters['superseded'] == 3
+    with pytest.raises(ValueError, match='max_pending'):
+        TickAssembler(max_pending=0)
+
+
 def test_every_shipped_preset_validates():
     files = sorted(config_dir().glob('*.yaml'))
     presets = [f for f in files if 'ros__parameters' in f.read_text()]

@@ -59,6 +59,12 @@ def register(subparsers) -> None:
                    help='the summary skips the first S seconds (the hop height builds up '
                    'over the first hops); the whole record still decides tipped')
     p.add_argument('--quiet', action='store_true', help='no live status line')
+    p.add_argument('--rt-priority', type=int, metavar='N', default=None,
+                   help='ask for SCHED_FIFO priority N (1-99) for the graph (every node '
+                   'process with --separate-processes; the recorder keeps the default); '
+                   'a clear warning when the OS refuses')
+    p.add_argument('--cpus', metavar='LIST', default=None,
+                   help='pin the graph to these CPUs (e.g. 1 or 0,1)')
     p.set_defaults(func=run)
 
 
@@ -76,6 +82,11 @@ def _check_args(args) -> List[str]:
         raise ValueError(f'--duration must be a positive number of seconds, got {args.duration}')
     if args.plot and not args.record:
         raise ValueError('--plot needs --record (the plot is made from the bag)')
+    from ..ros import realtime
+    if args.rt_priority is not None:
+        realtime.check_priority(args.rt_priority)
+    if args.cpus is not None:
+        realtime.parse_cpus(args.cpus)
     return files
 
 
@@ -121,6 +132,10 @@ def run(args) -> int:
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     if args.separate_processes:
         return _run_processes(args, files)
+    from ..ros import realtime
+    realtime.apply_and_report(args.rt_priority,
+                              realtime.parse_cpus(args.cpus) if args.cpus else None,
+                              'trampoline run: ')
     return _run_in_process(args, files)
 
 
@@ -429,8 +444,13 @@ def _run_processes(args, files: List[str]) -> int:
 
 def _node_cmd(name: str, files: List[str], args) -> List[str]:
     """Command line of one node process (own session: we stop it, not the terminal)."""
-    cmd = [sys.executable, '-m', f'trampoline_quadruped.nodes.{name}', '--ros-args',
-           '-r', f'__node:={name}']
+    cmd = [sys.executable, '-m', f'trampoline_quadruped.nodes.{name}']
+    if name != 'mcap_recorder':
+        if args.rt_priority is not None:
+            cmd += ['--rt-priority', str(args.rt_priority)]
+        if args.cpus:
+            cmd += ['--cpus', args.cpus]
+    cmd += ['--ros-args', '-r', f'__node:={name}']
     for f in files:
         cmd += ['--params-file', f]
     for k, v in _overrides(name, args).items():

@@ -133,71 +133,98 @@ class FootMux:
 
 class TickAssembler:
     """
-    Collect the three generator outputs belonging to one IMU tick (matched by stamp).
+    Collect the three generator outputs belonging to each IMU tick (matched by stamp).
 
     The node calls :meth:`imu` for each tick, :meth:`add` for each generator message and
-    :meth:`ready` / :meth:`take` to publish; after ``deadline`` it takes what it has, the
-    missing inputs filled with their latest value (counted as late, or missing when there
-    was never one).
+    :meth:`ready` / :meth:`take` to publish, oldest tick first; after ``deadline`` it takes
+    what it has, the missing inputs filled with their latest value (counted as late, or
+    missing when there was never one).
+
+    Up to ``max_pending`` ticks wait at once: two IMU samples that arrive back to back (a
+    serial read that held two bursts, a late device thread) are both served with their own
+    generator outputs, which are queued behind the second sample, instead of the first
+    being published with the previous tick's inputs. A tick pushed out by a newer one
+    beyond ``max_pending`` is ``superseded`` and must be taken first (:meth:`full`).
     """
 
-    def __init__(self):
+    def __init__(self, max_pending: int = 3):
+        if max_pending < 1:
+            raise ValueError('TickAssembler: max_pending must be >= 1')
+        self.max_pending = int(max_pending)
         self.latest: Dict[str, Optional[np.ndarray]] = dict.fromkeys(INPUTS)
-        self._tick: Optional[int] = None
-        self._got: Dict[str, np.ndarray] = {}
+        self._ticks: Dict[int, Dict[str, np.ndarray]] = {}   # stamp -> outputs, in order
         self._early: Dict[str, Tuple[int, np.ndarray]] = {}
         self.counters = {'complete': 0, 'late_ticks': 0, 'late_inputs': 0,
                          'missing_inputs': 0, 'stray': 0, 'superseded': 0}
 
     @property
     def pending(self) -> Optional[int]:
-        """Stamp (ns) of the tick being assembled, or None."""
-        return self._tick
+        """Stamp (ns) of the oldest tick being assembled, or None."""
+        return next(iter(self._ticks), None)
+
+    @property
+    def n_pending(self) -> int:
+        """How many ticks are waiting for outputs."""
+        return len(self._ticks)
+
+    def full(self) -> bool:
+        """Tell whether a new :meth:`imu` would exceed ``max_pending`` (take the oldest)."""
+        return len(self._ticks) >= self.max_pending
 
     def imu(self, stamp_ns: int) -> None:
-        """Start a new tick (an unfinished previous one is dropped and counted)."""
-        if self._tick is not None:
+        """Start a new tick (the oldest is dropped and counted when over ``max_pending``)."""
+        newest = next(reversed(self._ticks), None) if self._ticks else None
+        if newest is not None and stamp_ns <= newest:
+            # Time went back (a /clock restart) or the sample repeats: start over.
+            self.counters['superseded'] += len(self._ticks)
+            self._ticks.clear()
+        while len(self._ticks) >= self.max_pending:
+            self._ticks.pop(next(iter(self._ticks)))
             self.counters['superseded'] += 1
-        self._tick = stamp_ns
-        self._got = {}
+        got: Dict[str, np.ndarray] = {}
         for name, (stamp, arr) in list(self._early.items()):
             if stamp == stamp_ns:
-                self._got[name] = arr
-        self._early = {}
+                got[name] = arr
+                del self._early[name]
+            elif stamp < stamp_ns:
+                del self._early[name]
+        self._ticks[stamp_ns] = got
 
     def add(self, name: str, stamp_ns: int, arr: np.ndarray) -> None:
         """Add a generator output for ``stamp_ns``."""
         self.latest[name] = arr
-        if self._tick is not None and stamp_ns == self._tick:
-            self._got[name] = arr
-        elif self._tick is None or stamp_ns > self._tick:
+        got = self._ticks.get(stamp_ns)
+        if got is not None:
+            got[name] = arr
+        elif not self._ticks or stamp_ns > next(reversed(self._ticks)):
             self._early[name] = (stamp_ns, arr)  # generator ran before the mux saw the IMU
         else:
             self.counters['stray'] += 1
 
     def ready(self) -> bool:
-        """All three outputs of the pending tick are in."""
-        return self._tick is not None and len(self._got) == len(INPUTS)
+        """All three outputs of the oldest pending tick are in."""
+        if not self._ticks:
+            return False
+        return len(self._ticks[next(iter(self._ticks))]) == len(INPUTS)
 
     def take(self, count: bool = True) -> Tuple[int, Dict[str, Optional[np.ndarray]]]:
         """
-        Return the pending tick's inputs (latest for missing ones); end the tick.
+        Return the oldest pending tick's inputs (latest for missing ones); end that tick.
 
         :param count: False when the inputs will not be used (the safe stance): nothing is
             counted as late or missing.
         """
-        stamp = self._tick
+        stamp = next(iter(self._ticks))
+        got = self._ticks.pop(stamp)
         if count:
-            self.counters['complete' if len(self._got) == len(INPUTS) else 'late_ticks'] += 1
+            self.counters['complete' if len(got) == len(INPUTS) else 'late_ticks'] += 1
         out = {}
         for name in INPUTS:
-            if name in self._got:
-                out[name] = self._got[name]
+            if name in got:
+                out[name] = got[name]
                 continue
             if count:
                 late = self.latest[name] is not None
                 self.counters['late_inputs' if late else 'missing_inputs'] += 1
             out[name] = self.latest[name]
-        self._tick = None
-        self._got = {}
         return stamp, out

@@ -3,7 +3,8 @@ foot_mux: gait + balance + motion -> workspace clamp -> safety -> /foot_position
 
 Publishes once per IMU tick: as soon as the three generator outputs carrying that tick's
 stamp are in, or ``input_deadline`` after the IMU sample with the latest ones (counted as
-late). A stale input, a non-finite value or too much tilt latches the safe stance
+late). Up to three ticks may wait at once (IMU samples that arrive back to back), served
+oldest first. A stale input, a non-finite value or too much tilt latches the safe stance
 (reported as ERROR on /diagnostics) until ``~/reset`` (std_srvs/Trigger).
 
 Staleness is judged by a watchdog timer every ``WATCHDOG_PERIOD_S`` from the time since
@@ -123,7 +124,7 @@ class FootMux(Node):
             self.core.latch(f'{name} input rejected: {exc}')
             return
         self.assembler.add(name, stamp_ns, arr)
-        if self.assembler.ready():
+        while self.assembler.ready():
             self._publish()
 
     def _on_imu(self, buf: bytes) -> None:
@@ -142,13 +143,16 @@ class FootMux(Node):
             self.core.latch(f'attitude non-finite or malformed ({exc})')
         if stamp_ns is None:
             stamp_ns = self._now_ns()                # malformed: no stamp to echo
-        if self.assembler.pending is not None:
-            self._publish()                          # the previous tick never completed
+        if self.assembler.full():
+            self._publish()                          # the oldest tick never completed
         self.assembler.imu(stamp_ns)
-        if self.core.latched or self.assembler.ready():
+        if self.core.latched:
+            while self.assembler.pending is not None:
+                self._publish()
+        elif self.assembler.ready():
             self._publish()
-        else:
-            self._deadline.reset()
+        elif self.assembler.n_pending == 1:
+            self._deadline.reset()                   # else it runs for an older tick
 
     def _on_deadline(self) -> None:
         self._deadline.cancel()
@@ -188,6 +192,8 @@ class FootMux(Node):
             if out.safe:
                 self.counters['safe_ticks'] += 1
         self._send(feet, stamp_ns)
+        if self.assembler.pending is not None:
+            self._deadline.reset()                   # the next waiting tick's deadline
 
     def _on_reset(self, request, response):
         was, why = self.core.reset()

@@ -125,7 +125,16 @@ def run_node(factory: Callable, args=None) -> int:
 
     SIGINT and SIGTERM end it cleanly (exit code 0). A ValueError while building the
     node (a bad parameter, a malformed config file) is printed as one line, exit code 2.
+    ``--rt-priority N`` and ``--cpus LIST`` before ``--ros-args`` ask for real-time
+    scheduling (:mod:`.realtime`) before rclpy starts its threads.
     """
+    from . import realtime
+    try:
+        args, priority, cpus = realtime.pop_args(sys.argv if args is None else args)
+    except ValueError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    realtime.apply_and_report(priority, cpus)
     # Our own SIGINT/SIGTERM handlers stop the spin loop; the context is shut down only
     # after the node is destroyed (rclpy's handler would shut it down under the executor).
     stop = threading.Event()

@@ -1,0 +1,143 @@
+"""ros/cdr.py: the hot-path encoders and decoders against rclpy's own serializer."""
+import math
+
+from geometry_msgs.msg import Point32, PolygonStamped
+from hypothesis import given, settings, strategies as st
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rclpy.serialization import deserialize_message, serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+
+from trampoline_quadruped.core.legs import JOINT_NAMES, LEGS
+from trampoline_quadruped.ros import cdr
+from trampoline_quadruped.ros.conversions import (contacts_from_raw, imu_from_raw,
+                                                  polygon_from_raw)
+
+FRAMES = ['', 'a', 'ab', 'abc', 'imu_link', 'base_link', 'abcdefgh']
+
+
+def _same(buf: bytes, msg) -> bool:
+    # Padding bytes are unspecified in CDR (rclpy leaves whatever was in its buffer), so the
+    # encoders are checked by what rclpy decodes from them (float32 fields rounded alike).
+    return deserialize_message(buf, type(msg)) == deserialize_message(
+        serialize_message(msg), type(msg))
+
+
+@pytest.mark.parametrize('frame', FRAMES)
+def test_imu_encoder_and_decoder_match_rclpy(frame):
+    m = Imu()
+    m.header.stamp.sec, m.header.stamp.nanosec = 12, 345
+    m.header.frame_id = frame
+    m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = 0.1, -0.2, 0.3, 0.9
+    m.angular_velocity.x, m.angular_velocity.y, m.angular_velocity.z = 1.5, -2.5, 0.25
+    m.linear_acceleration.x, m.linear_acceleration.z = 0.5, 9.81
+    cov = ([0.01, 0, 0, 0, 0.01, 0, 0, 0, 0.01], [0.0] * 9, [0.2] + [0.0] * 8)
+    m.orientation_covariance, m.angular_velocity_covariance = cov[0], cov[1]
+    m.linear_acceleration_covariance = cov[2]
+    enc = cdr.ImuEncoder(frame, cov).encode(12, 345, (0.1, -0.2, 0.3, 0.9), (1.5, -2.5, 0.25),
+                                            (0.5, 0.0, 9.81))
+    assert _same(enc, m)
+    sec, nsec, q, w, a = cdr.decode_imu(serialize_message(m))
+    assert (sec, nsec, q, w, a) == (12, 345, (0.1, -0.2, 0.3, 0.9), (1.5, -2.5, 0.25),
+                                    (0.5, 0.0, 9.81))
+
+
+@pytest.mark.parametrize('frame', FRAMES)
+def test_polygon_encoder_and_decoder_match_rclpy(frame):
+    xyz = [0.225, 0.1, -0.1875, 0.225, -0.1, -0.18, -0.225, 0.1, -0.17, -0.225, -0.1, -0.16]
+    p = PolygonStamped()
+    p.header.stamp.sec, p.header.stamp.nanosec = 3, 999
+    p.header.frame_id = frame
+    p.polygon.points = [Point32(x=xyz[3 * i], y=xyz[3 * i + 1], z=xyz[3 * i + 2])
+                        for i in range(4)]
+    assert _same(cdr.PolygonEncoder(frame).encode(3, 999, xyz), p)
+    sec, nsec, got_frame, vals = cdr.decode_polygon(serialize_message(p))
+    assert (sec, nsec, got_frame) == (3, 999, frame)
+    np.testing.assert_allclose(vals, xyz, rtol=1e-6)   # float32 on the wire
+    stamp_ns, f, arr = polygon_from_raw(serialize_message(p))
+    assert stamp_ns == 3_000_000_999 and f == frame and arr.shape == (4, 3)
+
+
+@pytest.mark.parametrize('names', [list(LEGS), list(JOINT_NAMES), ['a', 'bb', 'ccc']])
+@pytest.mark.parametrize('arrays', ['none', 'position', 'position+effort', 'all'])
+@pytest.mark.parametrize('frame', ['', 'abc'])
+def test_joint_state_encoder_and_decoder_match_rclpy(names, arrays, frame):
+    n = len(names)
+    pos = [0.5 + i for i in range(n)] if arrays != 'none' else []
+    vel = [-1.0 * i for i in range(n)] if arrays == 'all' else []
+    eff = [2.0 * i for i in range(n)] if arrays in ('position+effort', 'all') else []
+    j = JointState()
+    j.header.stamp.sec = 7
+    j.header.frame_id = frame
+    j.name, j.position, j.velocity, j.effort = names, pos, vel, eff
+    assert _same(cdr.JointStateEncoder(names, frame).encode(7, 0, pos, vel, eff), j)
+    sec, _, got_names, p, v, e = cdr.decode_joint_state(serialize_message(j))
+    assert sec == 7 and got_names == names and list(p) == pos and list(v) == vel
+    assert list(e) == eff
+
+
+@pytest.mark.parametrize('frame, child', [('odom', 'base_link'), ('', ''), ('o', 'ab')])
+def test_odometry_and_clock_encoders_match_rclpy(frame, child):
+    o = Odometry()
+    o.header.stamp.sec, o.header.frame_id, o.child_frame_id = 4, frame, child
+    o.pose.pose.position.x, o.pose.pose.position.z = 1.0, 0.3
+    o.pose.pose.orientation.z, o.pose.pose.orientation.w = 0.6, 0.8
+    o.twist.twist.linear.y, o.twist.twist.angular.z = -0.5, 2.0
+    assert _same(cdr.OdometryEncoder(frame, child).encode(
+        4, 0, (1.0, 0.0, 0.3), (0.0, 0.0, 0.6, 0.8), (0.0, -0.5, 0.0), (0.0, 0.0, 2.0)), o)
+    c = Clock()
+    c.clock.sec, c.clock.nanosec = 9, 10
+    assert _same(cdr.encode_clock(9, 10), c)
+
+
+def test_raw_conversions_validate_like_the_typed_ones():
+    j = JointState()
+    j.name, j.position = ['LF', 'RF', 'LH', 'RH'], [1.0, 0.0, 1.0, 0.0]
+    stamp, c = contacts_from_raw(serialize_message(j))
+    assert stamp == 0 and c.tolist() == [True, False, True, False]
+    j.name = ['LF', 'RF', 'LH']
+    j.position = [1.0, 0.0, 1.0]
+    with pytest.raises(ValueError, match='RH missing'):
+        contacts_from_raw(serialize_message(j))
+    j.name, j.position = ['LF', 'RF', 'LH', 'RH'], [1.0, math.nan, 1.0, 0.0]
+    with pytest.raises(ValueError, match='non-finite'):
+        contacts_from_raw(serialize_message(j))
+    m = Imu()
+    m.orientation.w = 1.0
+    m.angular_velocity.y = math.inf
+    with pytest.raises(ValueError, match='angular velocity'):
+        imu_from_raw(serialize_message(m))
+    p = PolygonStamped()
+    p.polygon.points = [Point32() for _ in range(3)]
+    with pytest.raises(ValueError, match='expected 4 points'):
+        polygon_from_raw(serialize_message(p))
+    p.polygon.points = [Point32(x=math.nan)] + [Point32() for _ in range(3)]
+    with pytest.raises(ValueError, match='non-finite'):
+        polygon_from_raw(serialize_message(p))
+
+
+def test_big_endian_cdr_is_read():
+    body = cdr.PolygonEncoder('base_link').encode(1, 2, [float(i) for i in range(12)])
+    # The same message as a big-endian writer would send it.
+    import struct
+    be = (b'\x00\x00\x00\x00' + struct.pack('>iI', 1, 2) + struct.pack('>I', 10)
+          + b'base_link\x00' + b'\x00\x00' + struct.pack('>I', 4)
+          + struct.pack('>12f', *[float(i) for i in range(12)]))
+    assert cdr.decode_polygon(be) == cdr.decode_polygon(body)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=400))
+def test_any_bytes_are_a_value_error_or_a_message(data):
+    valid = [cdr.ImuEncoder('imu_link').encode(1, 2, (0, 0, 0, 1.0), (0, 0, 0), (0, 0, 9.8)),
+             cdr.JointStateEncoder(LEGS).encode(1, 2, [1.0] * 4),
+             cdr.PolygonEncoder().encode(1, 2, [0.0] * 12)]
+    for buf in [data] + [v[:len(data) % (len(v) + 1)] + data for v in valid]:
+        for decode in (cdr.decode_imu, cdr.decode_joint_state, cdr.decode_polygon,
+                       contacts_from_raw, imu_from_raw, polygon_from_raw):
+            try:
+                decode(buf)
+            except ValueError:
+                pass
