@@ -36,7 +36,8 @@ def _controller(ctx):
     # Wall clock here: a long stale limit so a hiccup of a busy machine cannot latch.
     mux = FootMux(context=ctx, cli_args=args, parameter_overrides=[
         Parameter('stale_timeout', value=5.0), Parameter('input_deadline', value=0.05)])
-    return [GaitGenerator(context=ctx, cli_args=args), BalanceGenerator(context=ctx, cli_args=args),
+    return [GaitGenerator(context=ctx, cli_args=args),
+            BalanceGenerator(context=ctx, cli_args=args),
             MotionGenerator(context=ctx, cli_args=args), mux]
 
 
