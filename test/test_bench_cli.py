@@ -1,0 +1,75 @@
+"""trampoline bench (its figures' plumbing) and the --rt-priority / --cpus options."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from trampoline_quadruped.cli import bench
+from trampoline_quadruped.ros import realtime
+
+
+def test_rt_options_are_taken_out_before_ros_args_only():
+    argv = ['node', '--rt-priority', '40', '--cpus=0', '--ros-args', '-p', 'x:=1',
+            '--rt-priority', '9']
+    rest, prio, cpus = realtime.pop_args(argv)
+    assert rest == ['node', '--ros-args', '-p', 'x:=1', '--rt-priority', '9']
+    assert prio == 40 and cpus == [0]
+    assert realtime.pop_args(['node']) == (['node'], None, None)
+    for bad, match in ((['n', '--rt-priority'], 'needs a value'),
+                       (['n', '--rt-priority', '0'], '1-99'),
+                       (['n', '--rt-priority', 'high'], 'integer'),
+                       (['n', '--cpus', '99'], 'this machine has CPUs'),
+                       (['n', '--cpus', 'x'], 'a list like')):
+        with pytest.raises(ValueError, match=match):
+            realtime.pop_args(bad)
+    assert realtime.parse_cpus('0-0') == [0]
+
+
+def test_affinity_is_applied_and_reported():
+    before = os.sched_getaffinity(0)
+    try:
+        lines = realtime.apply(None, [0])
+        assert lines == ['real-time: pinned to CPU 0'] and os.sched_getaffinity(0) == {0}
+    finally:
+        os.sched_setaffinity(0, before)
+    assert realtime.apply(None, None) == []
+
+
+def test_a_node_refuses_a_bad_rt_priority_in_one_line():
+    r = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.nodes.gait_generator',
+                        '--rt-priority', '500'], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'must be 1-99' in r.stderr and 'Traceback' not in r.stderr
+
+
+def test_targets_table_reads_every_figure():
+    r = {'hardware': {'one': {'latches': 0, 'late_pct': 0.05, 'cpu_graph_pct': 55.0},
+                      'separate': {'latches': 1, 'late_pct': 0.0, 'cpu_graph_pct': 90.0}},
+         'twin': {'realtime': {'rtf': 0.995, 'missed_pct': 0.0, 'two_leg_landings': 0,
+                               'flight_s': 0.25},
+                  'lockstep_one': {'rtf': 3.2, 'flight_s': 0.24},
+                  'lockstep_recorder': {'rtf': 2.4}, 'lockstep_separate': {'rtf': 1.6},
+                  'closed_loop': {'rtf': 5.0}},
+         'controller': {'one': {'p99_ms': 2.0}}, 'baseline': {'one': {'p99_ms': 1.6}}}
+    t = bench._targets(r)
+    assert set(t) == set(bench.TARGETS)
+    assert t['hardware_one_latches']['met'] and not t['hardware_separate_latches']['met']
+    assert t['hardware_one_late_pct']['met'] and not t['hardware_one_cpu_pct']['met']
+    assert t['realtime_flight_diff_pct']['value'] == pytest.approx(4.17, abs=0.01)
+    assert t['realtime_flight_diff_pct']['met']
+    assert t['controller_p99_ratio_one']['value'] == 1.25
+    assert t['lockstep_one_rtf']['met'] and not t['lockstep_recorder_rtf']['met']
+    assert not t['closed_loop_rtf']['met']
+    assert bench._targets({})['lockstep_one_rtf']['met'] is None     # not measured
+
+
+def test_bench_refuses_an_unknown_section():
+    r = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.main', 'bench',
+                        '--only', 'twin,warp'], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'unknown section(s) warp' in r.stderr
+
+
+def test_baseline_latency_is_measured(tmp_path):
+    out = bench._latency('baseline', 'one', 1.0, tmp_path, bench.Progress(1))
+    assert out['sent'] > 100 and out['received'] == out['sent']
+    assert 0.0 < out['p50_ms'] <= out['p99_ms'] <= out['max_ms']
