@@ -180,6 +180,31 @@ def test_live_gait_switch_goes_through_stand(ros_context):
         g.close()
 
 
+def test_a_stall_of_the_controller_itself_does_not_latch(ros_context):
+    # The process stops running for 60 ms (the clock moves on, the watchdog runs late),
+    # then the queued tick arrives and is answered: no input died, so no safe stance.
+    g, drv, nodes = _graph(ros_context)
+    mux = nodes[3]
+    try:
+        k = 0
+        while k < 20 or (mux.get_clock().now().nanoseconds - mux._seen_since_ns
+                         < (ARM_DELAY_S + 0.05) * 1e9):
+            _tick(g, drv, nodes, k)
+            k += 1
+        for _ in range(3):
+            stamp = 1_000_000_000 + (k + 12) * DT_NS      # 60 ms later
+            drv.clock(stamp)
+            g.spin_for(0.05)                              # the late watchdog runs first
+            k += 12
+            for _ in range(4):
+                _tick(g, drv, nodes, k)
+                k += 1
+            assert not mux.core.latched, mux.core.reason
+        assert mux.counters['stalls'] >= 1 and mux.max_stall_ms >= 50.0
+    finally:
+        g.close()
+
+
 def test_stale_generator_latches_safe_stance_within_50ms_and_reset(ros_context):
     # Under sim time the test owns the clock, so "within 50 ms" is exact, not a race.
     g, drv, nodes = _graph(ros_context)

@@ -72,6 +72,8 @@ def register(subparsers) -> None:
         description=__doc__.split('\n')[1])
     p.add_argument('--quick', action='store_true', help='short runs (under 2 minutes)')
     p.add_argument('--json', metavar='PATH', help='write every figure as JSON')
+    p.add_argument('--markdown', metavar='PATH',
+                   help='write the figures as the Markdown tables of docs/PERFORMANCE.md')
     p.add_argument('--only', metavar='SECTION[,SECTION]',
                    help=f'run only these sections ({", ".join(SECTIONS)})')
     p.set_defaults(func=run)
@@ -84,15 +86,23 @@ class Progress:
     def __init__(self, total: int):
         self.total, self.done, self.t0 = total, 0, time.monotonic()
         self.label = ''
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
 
     def step(self, label: str) -> None:
         self.done += 1
         self.label = label
+        if not self.tty:        # a log: one line per step, no carriage returns
+            el = time.monotonic() - self.t0
+            sys.stderr.write(f'[bench {self.done}/{self.total} {el:5.0f} s] {label}\n')
         self.show()
 
     def show(self, extra: str = '') -> None:
-        el = time.monotonic() - self.t0
-        line = f'[bench {self.done}/{self.total} {el:5.0f} s] {self.label} {extra}'
+        now = time.monotonic()
+        if not self.tty or now - self._last < 0.5:
+            return
+        self._last = now
+        line = f'[bench {self.done}/{self.total} {now - self.t0:5.0f} s] {self.label} {extra}'
         sys.stderr.write('\r' + line[:100].ljust(100))
         sys.stderr.flush()
 
@@ -666,6 +676,58 @@ def _print(r: dict) -> None:
         print(f'    {t["label"]:62s} {str(t["value"]):>8s} {t["target"]:>8s}  {mark}')
 
 
+def markdown(r: dict) -> str:
+    """Format the figures of one run as Markdown tables (docs/PERFORMANCE.md)."""
+    m = r['machine']
+    out = [f"Run `{r['command']}` on {r['date'][:10]}: {m['cpu_model']}, {m['cores']} cores, "
+           f"Python {m['python']}, load average {m['load_avg_1min_at_start']} at the start; "
+           f"{r.get('wall_s', 0):.0f} s.", '',
+           '| graph | layout | latency p50 / p99 / max (ms) | received | late ticks |',
+           '|---|---|---|---|---|']
+    for kind in ('baseline', 'controller'):
+        for layout in ('one', 'separate'):
+            d = _get(r, kind, layout)
+            if d:
+                out.append(f"| {kind} | {layout} | {d['p50_ms']} / {d['p99_ms']} / "
+                           f"{d['max_ms']} | {d['received']}/{d['sent']} | "
+                           f"{d.get('late_ticks', '')} |")
+    out += ['', '| hardware path | ticks | late | latches | CPU % of one core (graph) | '
+            'simulators CPU % | per process |', '|---|---|---|---|---|---|---|']
+    for layout in ('one', 'separate'):
+        d = _get(r, 'hardware', layout)
+        if d and 'error' not in d:
+            procs = ', '.join(f'{k} {v}' for k, v in sorted(d['cpu_pct'].items()))
+            out.append(f"| {layout} | {d['ticks']} | {d['late_ticks']} ({d['late_pct']} %) | "
+                       f"{d['latches']} | {d['cpu_graph_pct']} | {d['cpu_simulators_pct']} | "
+                       + procs + ' |')
+        elif d:
+            out.append(f"| {layout} | {d['error']} | | | | | |")
+    out += ['', '| twin | RTF | ticks | missed | late steps | stance / flight (s) | '
+            'two-leg landings |', '|---|---|---|---|---|---|---|']
+    for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
+                'closed_loop', 'physics'):
+        d = _get(r, 'twin', key)
+        if d:
+            def f(k):
+                v = d.get(k)
+                return f'{v:.3f}' if isinstance(v, float) else ('' if v is None else str(v))
+            out.append(f"| {key} | {f('rtf')} | {f('ticks')} | {f('missed_ticks')} | "
+                       f"{f('late_steps')} | {f('stance_s')} / {f('flight_s')} | "
+                       f"{f('two_leg_landings')} |")
+    d = _get(r, 'recorder')
+    if d:
+        out += ['', f"Recorder: {d['max_lossless_msgs_per_s']} msg/s with zero loss "
+                '(11 contract topics): ' + '; '.join(
+                    f"{x['msgs_per_s']:.0f} msg/s lost {x['lost']}" for x in d['runs']) + '.']
+    out += ['', '| target | value | target | met |', '|---|---|---|---|']
+    for t in r['targets'].values():
+        mark = {True: 'yes', False: '**no**', None: 'not measured'}[t['met']]
+        out.append(f"| {t['label']} | {t['value']} | {t['target']} | {mark} |")
+    if r.get('ratios'):
+        out += ['', 'Ratios: ' + ', '.join(f'{k} {v}' for k, v in r['ratios'].items()) + '.']
+    return '\n'.join(out) + '\n'
+
+
 def run(args) -> int:
     only = SECTIONS
     if args.only:
@@ -715,6 +777,10 @@ def run(args) -> int:
     r['targets'] = _targets(r)
     r['wall_s'] = round(time.monotonic() - progress.t0, 1)
     _print(r)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(markdown(r))
+        print(f'  markdown: {args.markdown}')
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(r, indent=2, sort_keys=True))

@@ -7,15 +7,21 @@ late). Up to three ticks may wait at once (IMU samples that arrive back to back)
 oldest first. A stale input, a non-finite value or too much tilt latches the safe stance
 (reported as ERROR on /diagnostics) until ``~/reset`` (std_srvs/Trigger).
 
-Staleness is judged by a watchdog timer every ``WATCHDOG_PERIOD_S`` from the time since
-each input was last received. When the watchdog itself ran late (this process did not
-run for more than ``STALL_PERIODS`` periods: a garbage collection, the OS scheduler, a
-busy core), the inputs that arrived meanwhile are still queued behind it, so that one
-check is skipped (counted as a stall, with the longest one, on /diagnostics) and the next
-one, a period later, decides; two checks in a row are never skipped. A dead input is
-still caught within ``stale_timeout`` + 2 periods; a stalled controller alone never
-latches the stance (measured: a 35 ms collection did, mid-hop, before).
+Staleness is judged by a watchdog timer every ``WATCHDOG_PERIOD_S``. The IMU is stale
+when none was received for ``stale_timeout``. A generator is stale when an IMU sample
+that this node received ``stale_timeout`` ago is still unanswered by it (its outputs carry
+the stamps of the samples they answer), so a backlog in the executor, where the IMU
+sample and the generator's answer wait in the same queue, is not taken for a dead
+generator; a generator silent for ``RX_BACKSTOP`` x ``stale_timeout`` is stale whatever
+its stamps say. When the watchdog itself ran late (this process did not run for more than
+``STALL_PERIODS`` periods: the OS scheduler, a busy core) or right after such a run (a
+queued repeat), the inputs that arrived meanwhile are still queued behind it: that check
+is skipped (counted as a stall, with the longest one, on /diagnostics) and the next
+regular one decides; a run of late checks is judged every other time. A dead input is
+still caught within ``stale_timeout`` + 2 periods; a stalled controller alone does not
+latch the stance (measured before: a 35 ms garbage collection did, mid-hop).
 """
+import collections
 import sys
 from typing import Dict, Optional
 
@@ -41,6 +47,10 @@ WATCHDOG_PERIOD_S = 0.01
 #: a watchdog run later than this many periods after the previous one is a stall of this
 #: process, not evidence about the inputs
 STALL_PERIODS = 2.0
+#: a generator silent this many stale_timeouts is stale whatever the stamps it answered
+RX_BACKSTOP = 4.0
+#: IMU samples remembered for the generators' answer check (320 ms at 200 Hz)
+IMU_LOG = 64
 #: the stale check arms this long after every input has been heard once (start-up stalls
 #: of drivers and discovery are not faults; a stall after that is)
 ARM_DELAY_S = 0.5
@@ -57,6 +67,8 @@ class FootMux(Node):
         self.assembler = TickAssembler()
         self.rpy = None
         self.last_rx_ns: Dict[str, Optional[int]] = {'imu': None, **dict.fromkeys(INPUTS)}
+        self._imu_log: collections.deque = collections.deque(maxlen=IMU_LOG)  # (stamp, rx)
+        self._answered: Dict[str, int] = dict.fromkeys(INPUTS, -1)   # newest stamp seen
         self._seen_since_ns: Optional[int] = None
         self.counters = {'published': 0, 'imu_rejected': 0, 'inputs_rejected': 0,
                          'waiting_ticks': 0, 'safe_ticks': 0, 'stalls': 0}
@@ -106,7 +118,18 @@ class FootMux(Node):
         now = self._now_ns()
         if now - self._seen_since_ns < ARM_DELAY_S * 1e9:
             return
-        self.core.check_ages({k: (now - v) * 1e-9 for k, v in self.last_rx_ns.items()})
+        limit_ns = self.core.params.stale_timeout * 1e9
+        ages = {'imu': (now - self.last_rx_ns['imu']) * 1e-9}
+        for name in INPUTS:
+            answered = self._answered[name]
+            # the oldest IMU sample this generator has not answered yet, when we got it
+            waiting = next((rx for stamp, rx in self._imu_log if stamp > answered), None)
+            age = 0 if waiting is None else now - waiting
+            silent = now - self.last_rx_ns[name]
+            if silent > RX_BACKSTOP * limit_ns:
+                age = max(age, silent)
+            ages[name] = age * 1e-9
+        self.core.check_ages(ages)
 
     def _send(self, feet, stamp_ns: int) -> None:
         sec, nsec = cdr.split_ns(stamp_ns)
@@ -123,6 +146,8 @@ class FootMux(Node):
             self.last_error = f'{name}: {exc}'
             self.core.latch(f'{name} input rejected: {exc}')
             return
+        if stamp_ns > self._answered[name]:
+            self._answered[name] = stamp_ns
         self.assembler.add(name, stamp_ns, arr)
         while self.assembler.ready():
             self._publish()
@@ -143,6 +168,8 @@ class FootMux(Node):
             self.core.latch(f'attitude non-finite or malformed ({exc})')
         if stamp_ns is None:
             stamp_ns = self._now_ns()                # malformed: no stamp to echo
+        else:
+            self._imu_log.append((stamp_ns, self.last_rx_ns['imu']))
         if self.assembler.full():
             self._publish()                          # the oldest tick never completed
         self.assembler.imu(stamp_ns)
@@ -162,12 +189,17 @@ class FootMux(Node):
     def _watchdog(self) -> None:
         now = self._now_ns()
         last, self._last_watchdog_ns = self._last_watchdog_ns, now
-        gap_ns = now - last if last is not None else 0
-        if gap_ns > STALL_PERIODS * WATCHDOG_PERIOD_S * 1e9 and not self._skipped_check:
-            # This process did not run for a while: what arrived meanwhile is still queued.
+        gap_ns = now - last if last is not None else WATCHDOG_PERIOD_S * 1e9
+        period_ns = WATCHDOG_PERIOD_S * 1e9
+        stalled = gap_ns > STALL_PERIODS * period_ns
+        repeat = gap_ns < 0.5 * period_ns and self._skipped_check
+        if (stalled and not self._skipped_check) or repeat:
+            # This process did not run for a while (or this is a queued repeat right after
+            # such a run): what arrived meanwhile is still queued behind this check.
             self._skipped_check = True
-            self.counters['stalls'] += 1
-            self.max_stall_ms = max(self.max_stall_ms, gap_ns * 1e-6)
+            if stalled:
+                self.counters['stalls'] += 1
+                self.max_stall_ms = max(self.max_stall_ms, gap_ns * 1e-6)
             return
         self._skipped_check = False
         was = self.core.latched

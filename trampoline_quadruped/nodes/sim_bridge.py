@@ -16,11 +16,14 @@ Lockstep (default), a state machine that never blocks in a callback:
    republished without counting (the graph is still connecting) for up to
    ``startup_grace``.
 
-``realtime``: ticks are due on absolute wall-clock deadlines ``t0 + k * control_dt`` (a
-steady timer; no drift, no per-tick sleep error). At its deadline a tick is stepped if its
-answer is in; otherwise it waits for the answer and is stepped when that arrives (counted
-``late_steps``), but never past the next deadline: then it is stepped with the latest
-command and counted missed. Same seed, same commands -> same run (lockstep).
+``realtime``: tick k is due at the absolute wall-clock deadline ``t0 + (k + 1) *
+control_dt`` (steady clock; no drift, no per-tick sleep error; checked by a steady timer
+and on every answer). A due tick whose answer is in is stepped (after its deadline:
+counted ``late_steps``); one still unanswered a whole period after its deadline is
+stepped with the latest command (``missed_ticks``), so the twin never falls behind the
+wall clock by more than a period, and catches up after a pause (a lag beyond
+``REALTIME_RESYNC_S`` is dropped and counted in ``overruns``). Same seed, same commands ->
+same run (lockstep).
 """
 import sys
 import time
@@ -48,6 +51,10 @@ from ..sim.world import rotation_matrix, World
 
 #: how often the steady-clock watchdog checks the lockstep deadline
 WATCHDOG_PERIOD_S = 0.005
+#: realtime: a lag behind the wall clock beyond this is dropped, not caught up
+REALTIME_RESYNC_S = 0.25
+#: realtime: a tick within this fraction of a period of its deadline is due
+TIMER_SLACK = 0.2
 
 
 def sim_config_from_values(values) -> SimConfig:
@@ -91,7 +98,7 @@ class SimBridge(Node):
         self.ticks = 0              # ticks stepped
         self.missed_ticks = 0
         self.late_steps = 0         # realtime: stepped after the deadline, with the answer
-        self._due = False           # realtime: the deadline passed, waiting for the answer
+        self.overruns = 0           # realtime: lag dropped (the process was suspended)
         self.answered_ticks = 0
         self.rejected = 0
         self.stale_answers = 0
@@ -165,7 +172,7 @@ class SimBridge(Node):
             msg = f'running, {self.missed_ticks} missed ticks'
         return level, msg, {
             'ticks': self.ticks, 'missed_ticks': self.missed_ticks,
-            'late_steps': self.late_steps,
+            'late_steps': self.late_steps, 'overruns': self.overruns,
             'answered_ticks': self.answered_ticks, 'rejected_commands': self.rejected,
             'stale_answers': self.stale_answers, 'rtf': self.rtf,
             'sim_time_s': self.sim_time_s, 'tipped': self.tipped,
@@ -192,16 +199,7 @@ class SimBridge(Node):
                 self._wall_first = now
                 self._publish_tick()
                 return
-            if self._latest_cmd_ns == self._t_ns():
-                self._step()                    # answered before its deadline
-                self._publish_tick()
-            elif self._due:
-                self.missed_ticks += 1          # a whole period without its answer
-                self._due = False
-                self._step()
-                self._publish_tick()
-            else:
-                self._due = True                # step when the answer arrives (_on_feet)
+            self._realtime_advance(now)
             return
         if not self._waiting:
             if not self._connected and not self._graph_ready() \
@@ -233,11 +231,8 @@ class SimBridge(Node):
         if self.realtime:
             self._latest_cmd, self._latest_cmd_ns = feet, ns
             self.world.command(feet)
-            if self._due and ns == self._t_ns():
-                self._due = False
-                self.late_steps += 1
-                self._step()
-                self._publish_tick()
+            if self._wall_first is not None:
+                self._realtime_advance(time.monotonic())
             return
         if not self._waiting or ns != self._t_ns():
             self.stale_answers += 1  # a late answer to a missed tick: ignored
@@ -248,6 +243,26 @@ class SimBridge(Node):
         self.answered_ticks += 1
         self._step()
         self._publish_tick()
+
+    def _realtime_advance(self, now: float) -> None:
+        """Step every tick that is due by the wall clock (see the module docstring)."""
+        dt = self.dt_ns * 1e-9
+        lag = now - (self._wall_first + (self._k + 1) * dt)     # past the current deadline
+        if lag > REALTIME_RESYNC_S:
+            self.overruns += 1
+            self._wall_first = now - (self._k + 1) * dt           # drop the lag
+            lag = 0.0
+        while lag > -TIMER_SLACK * dt and not (self._finished or self._closed):
+            if self._latest_cmd_ns == self._t_ns():
+                if lag > 0.0:
+                    self.late_steps += 1
+            elif lag >= dt:
+                self.missed_ticks += 1                          # a period past, no answer
+            else:
+                return                                          # wait for the answer
+            self._step()
+            self._publish_tick()
+            lag -= dt
 
     def _step(self) -> None:
         self._waiting = False
