@@ -180,17 +180,24 @@ def test_live_gait_switch_goes_through_stand(ros_context):
         g.close()
 
 
+def _run_until_armed(g, drv, nodes) -> int:
+    """Tick until the mux's stale check is armed (ARM_DELAY_S after every input spoke)."""
+    mux = nodes[3]
+    k = 0
+    while k < 20 or (mux.get_clock().now().nanoseconds - mux._seen_since_ns
+                     < (ARM_DELAY_S + 0.05) * 1e9):
+        _tick(g, drv, nodes, k)
+        k += 1
+    return k
+
+
 def test_a_stall_of_the_controller_itself_does_not_latch(ros_context):
     # The process stops running for 60 ms (the clock moves on, the watchdog runs late),
     # then the queued tick arrives and is answered: no input died, so no safe stance.
     g, drv, nodes = _graph(ros_context)
     mux = nodes[3]
     try:
-        k = 0
-        while k < 20 or (mux.get_clock().now().nanoseconds - mux._seen_since_ns
-                         < (ARM_DELAY_S + 0.05) * 1e9):
-            _tick(g, drv, nodes, k)
-            k += 1
+        k = _run_until_armed(g, drv, nodes)
         for _ in range(3):
             stamp = 1_000_000_000 + (k + 12) * DT_NS      # 60 ms later
             drv.clock(stamp)
@@ -210,12 +217,7 @@ def test_stale_generator_latches_safe_stance_within_50ms_and_reset(ros_context):
     g, drv, nodes = _graph(ros_context)
     gait, bal, mot, mux = nodes
     try:
-        k = 0
-        # Run until the stale check is armed (ARM_DELAY_S after every input was heard).
-        while k < 20 or (mux.get_clock().now().nanoseconds - mux._seen_since_ns
-                         < (ARM_DELAY_S + 0.05) * 1e9):
-            _tick(g, drv, nodes, k)
-            k += 1
+        k = _run_until_armed(g, drv, nodes)
         assert not mux.core.latched
         # The balance generator dies; IMU ticks go on every 5 ms.
         g.executor.remove_node(bal)
