@@ -1,5 +1,5 @@
 """
-Just enough CDR to read a message's ``std_msgs/Header`` stamp without deserialising it.
+CDR (the ROS 2 wire format) without rclpy: header stamps, small readers and writers.
 
 A ROS 2 message on the wire is a 4-byte encapsulation header (``00 01`` little endian or
 ``00 00`` big endian CDR, then two option bytes) followed by the fields. When the first
@@ -7,7 +7,7 @@ field is a ``std_msgs/Header``, its ``builtin_interfaces/Time stamp`` (``int32 s
 ``uint32 nanosec``) sits at bytes 4..12, aligned from the end of the encapsulation header.
 """
 import struct
-from typing import Optional
+from typing import Optional, Tuple
 
 _LE = struct.Struct('<iI')
 _BE = struct.Struct('>iI')
@@ -36,3 +36,261 @@ def header_stamp_ns(data: bytes) -> Optional[int]:
     if sec < 0 or nsec >= 1_000_000_000:
         return None
     return sec * 1_000_000_000 + nsec
+
+
+# -- reading and writing whole messages ----------------------------------------------------
+# Plain CDR as rmw writes it: each primitive aligned to its size (8 at most) counted from the
+# end of the 4-byte encapsulation header; a string is a uint32 length that includes the
+# terminating NUL, the bytes, the NUL; a sequence is a uint32 count, then the elements.
+ENCAPSULATION_LE = b'\x00\x01\x00\x00'
+_STRUCTS = {}
+
+
+def _struct(fmt: str) -> struct.Struct:
+    s = _STRUCTS.get(fmt)
+    if s is None:
+        s = _STRUCTS[fmt] = struct.Struct(fmt)
+    return s
+
+
+class CdrReader:
+    """
+    Sequential reader of one CDR message (either byte order).
+
+    :param data: the serialized message with its encapsulation header.
+    :raises ValueError: (from every method) on truncated data, an unknown encapsulation, a
+        string without its NUL or that is not UTF-8, or an implausible sequence length.
+    """
+
+    def __init__(self, data: bytes):
+        if len(data) < 4:
+            raise ValueError(f'CDR message of {len(data)} bytes has no encapsulation header')
+        kind = (data[0] << 8) | data[1]
+        if kind in _LITTLE:
+            self._e = '<'
+        elif kind in _BIG:
+            self._e = '>'
+        else:
+            raise ValueError(f'unknown CDR encapsulation 0x{kind:04x}')
+        self._data = data
+        self._pos = 4
+
+    def _take(self, fmt: str, size: int, align: int):
+        pos = self._pos
+        pad = (-(pos - 4)) % align
+        pos += pad
+        end = pos + size
+        if end > len(self._data):
+            raise ValueError(f'CDR message truncated at byte {pos} ({len(self._data)} bytes)')
+        self._pos = end
+        return _struct(self._e + fmt).unpack_from(self._data, pos)
+
+    def uint32(self) -> int:
+        return self._take('I', 4, 4)[0]
+
+    def int32(self) -> int:
+        return self._take('i', 4, 4)[0]
+
+    def float64s(self, n: int) -> Tuple[float, ...]:
+        """Return ``n`` consecutive float64 values."""
+        if n == 0:
+            return ()
+        return self._take(f'{n}d', 8 * n, 8)
+
+    def stamp_ns(self) -> int:
+        """Return a builtin_interfaces/Time as ns; ValueError if nanosec >= 1e9."""
+        sec, nsec = self._take('iI', 8, 4)
+        if nsec >= 1_000_000_000:
+            raise ValueError(f'invalid stamp: nanosec {nsec} >= 1e9')
+        return sec * 1_000_000_000 + nsec
+
+    def string(self) -> str:
+        n = self.uint32()
+        pos = self._pos
+        if n == 0 or pos + n > len(self._data) or self._data[pos + n - 1] != 0:
+            raise ValueError(f'CDR string of length {n} at byte {pos} is malformed')
+        self._pos = pos + n
+        try:
+            return bytes(self._data[pos:pos + n - 1]).decode('utf-8')
+        except UnicodeDecodeError:
+            raise ValueError(f'CDR string at byte {pos} is not UTF-8') from None
+
+    def sequence_length(self, min_element_bytes: int = 1) -> int:
+        n = self.uint32()
+        if n * min_element_bytes > len(self._data) - self._pos:
+            raise ValueError(f'CDR sequence of {n} elements exceeds the message')
+        return n
+
+    def strings(self) -> Tuple[str, ...]:
+        return tuple(self.string() for _ in range(self.sequence_length(5)))
+
+    def float64_sequence(self) -> Tuple[float, ...]:
+        return self.float64s(self.sequence_length(8))
+
+
+class CdrWriter:
+    """Sequential little-endian CDR writer (for messages built once or rarely)."""
+
+    def __init__(self):
+        self._buf = bytearray(ENCAPSULATION_LE)
+
+    def _align(self, n: int) -> None:
+        self._buf += b'\x00' * ((-(len(self._buf) - 4)) % n)
+
+    def uint32(self, v: int) -> 'CdrWriter':
+        self._align(4)
+        self._buf += _struct('<I').pack(v)
+        return self
+
+    def int32(self, v: int) -> 'CdrWriter':
+        self._align(4)
+        self._buf += _struct('<i').pack(v)
+        return self
+
+    def float64s(self, values) -> 'CdrWriter':
+        values = tuple(float(v) for v in values)
+        if values:
+            self._align(8)
+            self._buf += _struct(f'<{len(values)}d').pack(*values)
+        return self
+
+    def stamp(self, ns: int) -> 'CdrWriter':
+        sec, nsec = divmod(int(ns), 1_000_000_000)
+        return self.int32(sec).uint32(nsec)
+
+    def string(self, text: str) -> 'CdrWriter':
+        raw = text.encode('utf-8')
+        if b'\x00' in raw:
+            raise ValueError('a CDR string cannot contain NUL')
+        self.uint32(len(raw) + 1)
+        self._buf += raw + b'\x00'
+        return self
+
+    def strings(self, texts) -> 'CdrWriter':
+        texts = list(texts)
+        self.uint32(len(texts))
+        for t in texts:
+            self.string(t)
+        return self
+
+    def float64_sequence(self, values) -> 'CdrWriter':
+        values = list(values)
+        self.uint32(len(values))
+        return self.float64s(values)
+
+    def getvalue(self) -> bytes:
+        return bytes(self._buf)
+
+
+def decode_joint_state(data: bytes) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:
+    """
+    ``sensor_msgs/msg/JointState`` CDR -> ``(stamp ns, names, positions)``.
+
+    :raises ValueError: malformed bytes, or names and positions of different lengths.
+    """
+    r = CdrReader(data)
+    stamp = r.stamp_ns()
+    r.string()                      # header.frame_id
+    names = r.strings()
+    positions = r.float64_sequence()
+    if len(names) != len(positions):
+        raise ValueError(f'JointState has {len(names)} names but {len(positions)} positions')
+    return stamp, names, positions
+
+
+def decode_imu_orientation(data: bytes) -> Tuple[int, Tuple[float, float, float, float]]:
+    """``sensor_msgs/msg/Imu`` CDR -> ``(stamp ns, orientation (x, y, z, w))``."""
+    r = CdrReader(data)
+    stamp = r.stamp_ns()
+    r.string()
+    return stamp, r.float64s(4)
+
+
+def decode_odometry_pose(data: bytes):
+    """
+    ``nav_msgs/msg/Odometry`` CDR -> ``(stamp ns, frame_id, child_frame_id, xyz, xyzw)``.
+
+    :raises ValueError: malformed bytes.
+    """
+    r = CdrReader(data)
+    stamp = r.stamp_ns()
+    frame = r.string()
+    child = r.string()
+    pose = r.float64s(7)
+    return stamp, frame, child, pose[:3], pose[3:]
+
+
+class TfEncoder:
+    """
+    ``tf2_msgs/msg/TFMessage`` CDR for a fixed list of (parent, child) frame pairs.
+
+    The layout (string lengths, padding) is fixed by the frame names, so one precompiled
+    ``struct`` packs a whole message: per transform the stamp, then the translation and
+    rotation, between constant bytes. Every transform of one message gets the same stamp.
+
+    :param pairs: ``[(parent frame, child frame), ...]`` in message order.
+    """
+
+    def __init__(self, pairs):
+        self.pairs = tuple((str(p), str(c)) for p, c in pairs)
+        fmt = ['<4sI']                  # encapsulation, sequence length
+        pos = 8                         # bytes so far, encapsulation included
+        self._consts = []
+        for parent, child in self.pairs:
+            items = []
+            for name in (parent, child):
+                raw = name.encode('utf-8')
+                if b'\x00' in raw:
+                    raise ValueError(f'frame name {name!r} contains NUL')
+                items.append(raw)
+            # Header: stamp (int32, uint32; 4-aligned, pos is 4-aligned here), frame_id.
+            fmt.append('iI')
+            pos += 8
+            seg = b''
+            for raw in items:
+                seg += _struct('<I').pack(len(raw) + 1) + raw + b'\x00'
+                pad = (-(pos + len(seg) - 4)) % 4
+                seg += b'\x00' * pad
+            # Translation and rotation: 7 float64, 8-aligned.
+            pad8 = (-(pos + len(seg) - 4)) % 8
+            seg += b'\x00' * pad8
+            fmt.append(f'{len(seg)}s7d')
+            pos += len(seg) + 56
+            self._consts.append(seg)
+        self._struct = struct.Struct(''.join(fmt))
+        self._n = len(self.pairs)
+
+    @property
+    def size(self) -> int:
+        """Bytes of one message."""
+        return self._struct.size
+
+    def encode(self, stamp_ns: int, values) -> bytes:
+        """
+        One TFMessage.
+
+        :param stamp_ns: the stamp of every transform (ns).
+        :param values: per pair, in order, the 7 floats x, y, z, qx, qy, qz, qw,
+            concatenated (length 7 * number of pairs).
+        """
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        args = [ENCAPSULATION_LE, self._n]
+        k = 0
+        for seg in self._consts:
+            args += (sec, nsec, seg)
+            args += values[k:k + 7]
+            k += 7
+        if k != len(values):
+            raise ValueError(f'expected {k} values for {self._n} transforms, got {len(values)}')
+        return self._struct.pack(*args)
+
+
+def tf_first_stamp_ns(data: bytes) -> Optional[int]:
+    """Stamp of the first transform of a TFMessage (None if empty or malformed)."""
+    try:
+        r = CdrReader(data)
+        if r.uint32() == 0:
+            return None
+        return r.stamp_ns()
+    except ValueError:
+        return None

@@ -13,7 +13,9 @@ root type's ``.msg`` text followed by each dependency once, depth first in sorte
 The dependency names are written as the field types spell them (``pkg/Type``, without
 ``/msg/``). The ``.msg`` files are read from ``<prefix>/share/<pkg>/msg/`` of every prefix
 in ``AMENT_PREFIX_PATH`` and of the running interpreter's prefix (the venv with the PyPI
-ROS 2 wheels installs them there).
+ROS 2 wheels installs them there). Types the PyPI wheels lack but the package writes itself
+(``tf2_msgs/msg/TFMessage``, see :data:`BUILTIN_MSG_TEXTS`) fall back to the text here, the
+one copy the recorder, ``foxglove_server`` and the tests use.
 """
 import os
 from pathlib import Path
@@ -29,6 +31,11 @@ PRIMITIVE_TYPES = frozenset((
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
     'int32', 'uint32', 'int64', 'uint64', 'string'))
 DELIMITER = '=' * 80 + '\n'
+#: ``.msg`` texts of types not on PyPI that the package serializes itself (recording/cdr.py),
+#: verbatim from their ROS 2 Jazzy packages; a ``.msg`` file found on disk wins.
+BUILTIN_MSG_TEXTS = {
+    ('tf2_msgs', 'TFMessage'): 'geometry_msgs/TransformStamped[] transforms\n',
+}
 
 
 class DefinitionNotFoundError(LookupError):
@@ -92,6 +99,9 @@ class MessageDefinitionCache:
                     self._texts[key] = path.read_text(encoding='utf-8')
                     break
             else:
+                if key in BUILTIN_MSG_TEXTS:
+                    self._texts[key] = BUILTIN_MSG_TEXTS[key]
+                    return self._texts[key]
                 raise DefinitionNotFoundError(
                     f'no {pkg}/msg/{typ}.msg under {", ".join(map(str, self._search))}')
         return self._texts[key]
