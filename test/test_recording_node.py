@@ -73,6 +73,18 @@ def make_msg(topic: str, i: int):
         m.pose.pose.position.x = float(i)
     elif typ == 'rosgraph_msgs/msg/Clock':
         m = Clock(clock=Time(sec=i, nanosec=0))
+    elif typ == 'std_msgs/msg/String':
+        m = String(data=str(i))
+    elif typ == 'geometry_msgs/msg/Vector3Stamped':
+        m = _cls(topic)()
+        m.header.stamp = stamp(i)
+        m.vector.x = float(i)
+    elif typ == 'tf2_msgs/msg/TFMessage':
+        m = _cls(topic)()
+        tf = __import__('geometry_msgs.msg', fromlist=['TransformStamped']).TransformStamped()
+        tf.header.stamp, tf.header.frame_id, tf.child_frame_id = stamp(i), 'a', 'b'
+        tf.transform.translation.x = float(i)
+        m.transforms = [tf]
     elif typ == 'diagnostic_msgs/msg/DiagnosticArray':
         m = DiagnosticArray()
         m.header.stamp = stamp(i)
@@ -97,6 +109,12 @@ def index_of(topic: str, msg):
         return int(msg.pose.pose.position.x)
     if typ == 'rosgraph_msgs/msg/Clock':
         return int(msg.clock.sec)
+    if typ == 'std_msgs/msg/String':
+        return int(msg.data)
+    if typ == 'geometry_msgs/msg/Vector3Stamped':
+        return int(msg.vector.x)
+    if typ == 'tf2_msgs/msg/TFMessage':
+        return int(msg.transforms[0].transform.translation.x)
     status = list(msg.status)
     if status and status[0].name == 'soak':
         return int(status[0].message)
@@ -120,7 +138,7 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
     # recorder cannot see (see docs/recording.md); this test is about the recorder.
     pubs = {t: node.create_publisher(_cls(t), t, QoSProfile(
         depth=1000, reliability=q.reliability, durability=q.durability))
-        for t, (_, q) in contract.CONTRACT.items()}
+        for t, (_, q) in contract.CONTRACT.items() if _importable(t)}
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(rec)
     ex.add_node(node)
@@ -193,6 +211,15 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
                     assert message.publish_time == BASE_NS + idx * 5_000_000
                 else:
                     assert message.publish_time == message.log_time
+
+
+def _importable(topic):
+    """Whether the topic's type is installed (no tf2_msgs on PyPI: test_state_publisher)."""
+    try:
+        _cls(topic)
+    except ImportError:
+        return False
+    return True
 
 
 def _cls(topic):

@@ -27,6 +27,7 @@ from .param_spec import ParamSpec
 from .params_hw import TABLES as HW_TABLES
 from .params_recording import TABLES as RECORDING_TABLES
 from .params_sim import TABLES as SIM_TABLES
+from .params_viz import TABLES as VIZ_TABLES
 
 PI = math.pi
 GAITS = ('stand', 'hop', 'bound')
@@ -135,10 +136,11 @@ NODE_SPECS: Dict[str, Tuple[ParamSpec, ...]] = {
     'foot_mux': FOOT_MUX,
     'teleop_keyboard': TELEOP_KEYBOARD,
 }
-# The drivers', the twin's and the recorder's tables live next to this file, one per area.
+# The drivers', the twin's, the recorder's and the viewers' tables live next to this file.
 NODE_SPECS.update(HW_TABLES)
 NODE_SPECS.update(SIM_TABLES)
 NODE_SPECS.update(RECORDING_TABLES)
+NODE_SPECS.update(VIZ_TABLES)
 
 # rclpy declares this on every node itself.
 BUILTIN = {'use_sim_time': ParamSpec('use_sim_time', False, 'use /clock', kind='bool')}

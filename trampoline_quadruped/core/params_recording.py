@@ -6,7 +6,8 @@ from .param_spec import ParamSpec
 CONTRACT_TOPICS = (
     '/imu/data', '/foot_contacts', '/gait/foot_positions', '/balance/foot_offsets',
     '/motion/foot_offsets', '/foot_positions', '/joint_states', '/cmd_vel', '/sim/odom',
-    '/clock', '/diagnostics',
+    '/clock', '/diagnostics', '/robot_description', '/tf', '/tf_static', '/viz/attitude_deg',
+    '/viz/on_ground',
 )
 
 MCAP_RECORDER = (

@@ -8,6 +8,10 @@ SENSOR = qos_profile_sensor_data
 RELIABLE = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10,
                       reliability=QoSReliabilityPolicy.RELIABLE,
                       durability=QoSDurabilityPolicy.VOLATILE)
+#: /robot_description, /tf_static: reliable, transient local (latched), depth 1.
+LATCHED = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=QoSReliabilityPolicy.RELIABLE,
+                     durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
 
 # Topic names (absolute, as in the contract).
 IMU = '/imu/data'
@@ -21,6 +25,11 @@ CMD_VEL = '/cmd_vel'
 SIM_ODOM = '/sim/odom'
 CLOCK = '/clock'
 DIAGNOSTICS = '/diagnostics'
+ROBOT_DESCRIPTION = '/robot_description'
+TF = '/tf'
+TF_STATIC = '/tf_static'
+VIZ_ATTITUDE = '/viz/attitude_deg'
+VIZ_ON_GROUND = '/viz/on_ground'
 
 #: topic -> (package/msg/Type, QoS) for every topic of the contract.
 CONTRACT = {
@@ -35,4 +44,9 @@ CONTRACT = {
     SIM_ODOM: ('nav_msgs/msg/Odometry', RELIABLE),
     CLOCK: ('rosgraph_msgs/msg/Clock', RELIABLE),
     DIAGNOSTICS: ('diagnostic_msgs/msg/DiagnosticArray', RELIABLE),
+    ROBOT_DESCRIPTION: ('std_msgs/msg/String', LATCHED),
+    TF: ('tf2_msgs/msg/TFMessage', RELIABLE),
+    TF_STATIC: ('tf2_msgs/msg/TFMessage', LATCHED),
+    VIZ_ATTITUDE: ('geometry_msgs/msg/Vector3Stamped', RELIABLE),
+    VIZ_ON_GROUND: ('sensor_msgs/msg/JointState', RELIABLE),
 }
