@@ -227,3 +227,36 @@ def test_rpy_quat_is_urdf_fixed_axis_order():
     ry = _matrix((0, 0, 0), (0, math.sin(0.1), 0, math.cos(0.1)))
     rx = _matrix((0, 0, 0), (math.sin(0.05), 0, 0, math.cos(0.05)))
     np.testing.assert_allclose(_matrix((0, 0, 0), q), rz @ ry @ rx, atol=1e-12)
+
+
+def test_joint_state_decoder_fast_path_equals_full_decode():
+    from trampoline_quadruped.recording.cdr import JointStateDecoder
+    dec = JointStateDecoder()
+    rng = np.random.default_rng(3)
+    for names in (['a'], ['LF_HAA', 'x', 'long_joint_name_7'], ['a'], []):
+        for k in range(3):
+            pos = [float(v) for v in rng.normal(size=len(names))]
+            data = _joint_state_cdr(1_000_000_000 * k + 7, names, pos)
+            assert dec.decode(data) == decode_joint_state(data) == (
+                1_000_000_000 * k + 7, tuple(names), tuple(pos))
+    data = _joint_state_cdr(5, ['a', 'b'], [1.0, 2.0])
+    dec.decode(data)
+    with pytest.raises(ValueError):
+        dec.decode(data[:-40])             # same names bytes, positions cut off
+
+
+def test_builder_inlined_math_equals_joint_transforms_for_general_joints():
+    text = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+    <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>
+      <origin xyz="0.1 0.2 0.3" rpy="0.3 -0.4 1.1"/><axis xyz="0 1 1"/></joint>
+    <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/>
+      <origin xyz="0 0 0.5" rpy="0.2 0.1 0"/><axis xyz="1 0 0"/></joint></robot>"""
+    builder = TfBuilder(text)
+    _, data = builder.joint_message(_joint_state_cdr(1, ['j2', 'j1'], [-0.25, 0.7]))
+    msg = STORE.deserialize_cdr(data, TF_TYPE)
+    jt = JointTransforms(text)
+    for tf, (i, q) in zip(msg.transforms, ((0, 0.7), (1, -0.25))):
+        t, r = jt.joint_transform(i, q)
+        got_t, got_r = tf.transform.translation, tf.transform.rotation
+        np.testing.assert_allclose((got_t.x, got_t.y, got_t.z), t, atol=1e-12)
+        np.testing.assert_allclose((got_r.x, got_r.y, got_r.z, got_r.w), r, atol=1e-12)

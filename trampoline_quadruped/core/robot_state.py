@@ -160,10 +160,11 @@ class JointTransforms:
         #: names of the moving joints, in URDF order
         self.moving_names = tuple(j.name for j in self.moving)
         self._index = {name: i for i, name in enumerate(self.moving_names)}
-        self._pre = []
+        #: per moving joint: (prismatic, origin xyz, origin rotation, axis, axis in parent)
+        self.precomputed = []
         for j in self.moving:
             q0 = rpy_quat(*j.rpy)
-            self._pre.append((j.kind == 'prismatic', j.xyz, q0, j.axis, rotate(q0, j.axis)))
+            self.precomputed.append((j.kind == 'prismatic', j.xyz, q0, j.axis, rotate(q0, j.axis)))
 
     def fixed_transforms(self) -> List[Transform]:
         """Return the transforms of the fixed joints (they never change)."""
@@ -183,7 +184,7 @@ class JointTransforms:
 
     def joint_transform(self, i: int, q: float) -> Tuple[Vec3, Quat]:
         """Return translation (m) and rotation (x, y, z, w) of moving joint ``i`` at ``q``."""
-        prismatic, xyz, q0, axis, axis_parent = self._pre[i]
+        prismatic, xyz, q0, axis, axis_parent = self.precomputed[i]
         if prismatic:
             return ((xyz[0] + axis_parent[0] * q, xyz[1] + axis_parent[1] * q,
                      xyz[2] + axis_parent[2] * q), q0)

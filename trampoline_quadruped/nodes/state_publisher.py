@@ -32,7 +32,7 @@ from std_msgs.msg import String
 from ..core.attitude import quat_to_rpy
 from ..core.legs import FORE, HIND, LEGS
 from ..core.robot import load_robot_config
-from ..recording.cdr import CdrWriter, decode_imu_orientation, decode_joint_state
+from ..recording.cdr import decode_imu_orientation, JointStateDecoder, StampedTemplate
 from ..ros import diagnostics as diag
 from ..ros import qos
 from ..ros.params import ParamBinding
@@ -44,11 +44,17 @@ NAME = 'state_publisher'
 DEG = 180.0 / math.pi
 
 
+#: /viz/attitude_deg: Vector3Stamped, frame base_link
+ATTITUDE = StampedTemplate.build(lambda w: w.string('base_link'), 3)
+#: /viz/on_ground: JointState [fore, hind], positions, no velocity or effort
+ON_GROUND = StampedTemplate.build(lambda w: w.string('').strings(('fore', 'hind')).uint32(2),
+                                  2, lambda w: w.uint32(0).uint32(0))
+
+
 def attitude_cdr(stamp_ns: int, q) -> bytes:
     """``/viz/attitude_deg``: Vector3Stamped (frame base_link) of roll, pitch, yaw in deg."""
     roll, pitch, yaw = quat_to_rpy(q)
-    return (CdrWriter().stamp(stamp_ns).string('base_link')
-            .float64s((roll * DEG, pitch * DEG, yaw * DEG)).getvalue())
+    return ATTITUDE.encode(stamp_ns, roll * DEG, pitch * DEG, yaw * DEG)
 
 
 def on_ground_cdr(stamp_ns: int, names, positions) -> bytes:
@@ -71,8 +77,7 @@ def on_ground_cdr(stamp_ns: int, names, positions) -> bytes:
             if v > 0.5:
                 down = 1.0
         flags.append(down)
-    return (CdrWriter().stamp(stamp_ns).string('').strings(('fore', 'hind'))
-            .float64_sequence(flags).float64_sequence(()).float64_sequence(()).getvalue())
+    return ON_GROUND.encode(stamp_ns, *flags)
 
 
 class StatePublisher(Node):
@@ -89,6 +94,7 @@ class StatePublisher(Node):
         self.last_error = ''
         self._n_imu = 0
         self._n_contacts = 0
+        self._contacts_decoder = JointStateDecoder()
         self._pub_description = self.create_publisher(String, qos.ROBOT_DESCRIPTION,
                                                       qos.LATCHED)
         self._description_subs = 0
@@ -187,7 +193,7 @@ class StatePublisher(Node):
         if self._n_contacts % self._divider:
             return
         try:
-            stamp, names, positions = decode_joint_state(data)
+            stamp, names, positions = self._contacts_decoder.decode(data)
             out = on_ground_cdr(stamp, names, positions)
         except ValueError as exc:
             self._reject('/foot_contacts', exc)

@@ -7,7 +7,7 @@ field is a ``std_msgs/Header``, its ``builtin_interfaces/Time stamp`` (``int32 s
 ``uint32 nanosec``) sits at bytes 4..12, aligned from the end of the encapsulation header.
 """
 import struct
-from typing import Optional, Tuple
+from typing import Callable, Optional, Tuple
 
 _LE = struct.Struct('<iI')
 _BE = struct.Struct('>iI')
@@ -85,6 +85,14 @@ class CdrReader:
         self._pos = end
         return _struct(self._e + fmt).unpack_from(self._data, pos)
 
+    def tell(self) -> int:
+        """Return the byte offset of the next field (encapsulation header included)."""
+        return self._pos
+
+    @property
+    def little_endian(self) -> bool:
+        return self._e == '<'
+
     def uint32(self) -> int:
         return self._take('I', 4, 4)[0]
 
@@ -134,8 +142,12 @@ class CdrWriter:
     def __init__(self):
         self._buf = bytearray(ENCAPSULATION_LE)
 
-    def _align(self, n: int) -> None:
+    def align(self, n: int) -> 'CdrWriter':
+        """Pad to a multiple of ``n`` bytes from the end of the encapsulation header."""
         self._buf += b'\x00' * ((-(len(self._buf) - 4)) % n)
+        return self
+
+    _align = align
 
     def uint32(self, v: int) -> 'CdrWriter':
         self._align(4)
@@ -180,6 +192,80 @@ class CdrWriter:
 
     def getvalue(self) -> bytes:
         return bytes(self._buf)
+
+
+class StampedTemplate:
+    """
+    Fast CDR of a message that is a header stamp, constant bytes, ``n`` float64, constant bytes.
+
+    Built once from ``head`` (what follows the stamp up to the 8-aligned doubles, written by
+    :class:`CdrWriter`) and ``tail``; :meth:`encode` is then one ``struct.pack``.
+    """
+
+    def __init__(self, head: bytes, n: int, tail: bytes = b''):
+        self._struct = struct.Struct(f'<4siI{len(head)}s{n}d{len(tail)}s')
+        self._head, self._tail, self._n = head, tail, n
+
+    @classmethod
+    def build(cls, fields: Callable[[CdrWriter], None], n: int,
+              tail: Callable[[CdrWriter], None] = None) -> 'StampedTemplate':
+        """Template whose constant part is what ``fields`` writes after the stamp."""
+        w = CdrWriter().stamp(0)
+        fields(w)
+        w.align(8)
+        head = w.getvalue()[12:]
+        t = CdrWriter().float64s([0.0] * n)         # 8-aligned, like the real position
+        if tail is not None:
+            tail(t)
+        return cls(head, n, t.getvalue()[4 + 8 * n:] if n else t.getvalue()[4:])
+
+    def encode(self, stamp_ns: int, *values: float) -> bytes:
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        return self._struct.pack(ENCAPSULATION_LE, sec, nsec, self._head, *values, self._tail)
+
+
+class JointStateDecoder:
+    """
+    :func:`decode_joint_state` with a fast path for a publisher that repeats itself.
+
+    The bytes between the stamp and the positions (frame_id, names) of the last message are
+    kept; a message with the same bytes there (the usual case: the same joints every tick)
+    is read with one precompiled ``struct``. Anything else takes the full decoder.
+    """
+
+    def __init__(self):
+        self._key: Optional[bytes] = None
+        self._names: Tuple[str, ...] = ()
+        self._pos_struct: Optional[struct.Struct] = None
+        self._pos_off = 0
+
+    def decode(self, data: bytes) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:
+        """Return ``(stamp ns, names, positions)``; ValueError as :func:`decode_joint_state`."""
+        key = self._key
+        if key is not None and data[:2] == b'\x00\x01' \
+                and len(data) >= self._pos_off + self._pos_struct.size \
+                and data[12:12 + len(key)] == key:
+            sec, nsec = _LE.unpack_from(data, 4)
+            values = self._pos_struct.unpack_from(data, self._pos_off)
+            if values[0] == len(self._names) and nsec < 1_000_000_000:
+                return sec * 1_000_000_000 + nsec, self._names, values[1:]
+        r = CdrReader(data)
+        stamp = r.stamp_ns()
+        r.string()
+        names = r.strings()
+        names_end = r.tell()
+        positions = r.float64_sequence()
+        if len(names) != len(positions):
+            raise ValueError(f'JointState has {len(names)} names but {len(positions)} '
+                             'positions')
+        if r.little_endian:
+            count_at = names_end + (-(names_end - 4)) % 4      # the 4-aligned count
+            pad = (-count_at) % 8 if positions else 0           # then 8-aligned doubles
+            self._key = bytes(data[12:count_at])
+            self._names = names
+            self._pos_off = count_at
+            self._pos_struct = _struct(f'<I{pad}x{len(positions)}d')
+        return stamp, names, positions
 
 
 def decode_joint_state(data: bytes) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:

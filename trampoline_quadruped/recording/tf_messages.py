@@ -11,10 +11,11 @@ stamp (the twin under sim time) poses the robot at the right playback time in Fo
 Schema: ``tf2_msgs/msg/TFMessage`` (text in :data:`.msgdefs.BUILTIN_MSG_TEXTS` where the
 package is absent); bytes from :class:`.cdr.TfEncoder`.
 """
+import math
 from typing import Dict, Iterable, List, Optional, Tuple
 
-from .cdr import decode_joint_state, decode_odometry_pose, TfEncoder
-from ..core.robot_state import JointTransforms, Transform
+from .cdr import decode_odometry_pose, JointStateDecoder, TfEncoder
+from ..core.robot_state import JointTransforms, quat_multiply, Transform
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 IDENTITY = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
@@ -39,6 +40,7 @@ class TfBuilder:
             self._static_values += (*t, *r)
         #: JointState names tuple -> (selection, encoder)
         self._by_names: Dict[Tuple[str, ...], tuple] = {}
+        self._decoder = JointStateDecoder()
         self._odom: Dict[Tuple[str, str], TfEncoder] = {}
 
     @property
@@ -58,25 +60,45 @@ class TfBuilder:
             selection = self.joints.select(names)
             moving = self.joints.moving
             encoder = TfEncoder([(moving[i].parent, moving[i].child) for i, _ in selection])
-            layout = self._by_names[names] = (selection, encoder)
+            steps = []
+            for i, k in selection:
+                prismatic, xyz, q0, axis, axis_parent = self.joints.precomputed[i]
+                identity = q0 == (0.0, 0.0, 0.0, 1.0)
+                steps.append((k, moving[i].name, prismatic, xyz, None if identity else q0,
+                              axis_parent if prismatic else axis))
+            layout = self._by_names[names] = (encoder, steps)
         return layout
 
     def joint_message(self, data: bytes) -> Tuple[int, Optional[bytes]]:
         """
         ``/joint_states`` CDR -> ``(stamp ns, /tf CDR)``.
 
-        The bytes are None when the message names none of the URDF's moving joints.
+        The bytes are None when the message names none of the URDF's moving joints. Same
+        transforms as :meth:`..core.robot_state.JointTransforms.joint_transform`, inlined:
+        this runs on every tick.
 
         :raises ValueError: malformed bytes, or a non-finite position of a URDF joint.
         """
-        stamp, names, positions = decode_joint_state(data)
-        selection, encoder = self._layout(names)
-        if not selection:
+        stamp, names, positions = self._decoder.decode(data)
+        encoder, steps = self._layout(names)
+        if not steps:
             return stamp, None
         values: List[float] = []
-        for _, _, t, r in self.joints.moving_transforms(selection, positions):
-            values += t
-            values += r
+        sin, cos, isfinite = math.sin, math.cos, math.isfinite
+        for k, name, prismatic, xyz, q0, axis in steps:
+            q = positions[k]
+            if not isfinite(q):
+                raise ValueError(f'non-finite position {q} for joint {name}')
+            if prismatic:
+                values += (xyz[0] + axis[0] * q, xyz[1] + axis[1] * q, xyz[2] + axis[2] * q)
+                values += q0 or (0.0, 0.0, 0.0, 1.0)
+                continue
+            s, c = sin(0.5 * q), cos(0.5 * q)
+            values += xyz
+            if q0 is None:
+                values += (axis[0] * s, axis[1] * s, axis[2] * s, c)
+            else:
+                values += quat_multiply(q0, (axis[0] * s, axis[1] * s, axis[2] * s, c))
         return stamp, encoder.encode(stamp, values)
 
     def odom_message(self, data: bytes) -> Tuple[int, bytes]:
