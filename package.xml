@@ -19,6 +19,9 @@
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
@@ -26,7 +29,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- pybullet and mcap have no rosdep keys: `pip install -r requirements.txt` (README). -->
+  <!-- pybullet, mcap and foxglove-sdk have no rosdep keys: `pip install -r
+       requirements-ros.txt` (README). tf2_msgs is optional at run time: without it (the
+       PyPI wheels) the recorder and foxglove_server make /tf themselves. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

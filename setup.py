@@ -18,6 +18,8 @@ NODES = [
     'foot_switch_driver',
     'servo_bus_driver',
     'mcap_recorder',
+    'state_publisher',
+    'foxglove_server',
 ]
 
 setup(
@@ -28,6 +30,8 @@ setup(
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
+        (os.path.join('share', package_name, 'launch'), glob('launch/*.launch.py')),
+        (os.path.join('share', package_name, 'foxglove'), glob('foxglove/*.json')),
     ],
     install_requires=[
         'setuptools',
@@ -38,6 +42,7 @@ setup(
         'mcap',
         'zstandard',
         'matplotlib',
+        'foxglove-sdk',
     ],
     zip_safe=True,
     maintainer='trampoline_quadruped maintainers',

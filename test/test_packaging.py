@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
 NODES = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux',
          'teleop_keyboard', 'sim_bridge', 'imu_driver', 'foot_switch_driver',
-         'servo_bus_driver', 'mcap_recorder')
+         'servo_bus_driver', 'mcap_recorder', 'state_publisher', 'foxglove_server')
 
 
 def test_package_xml_format3_declares_ros_dependencies():
