@@ -63,6 +63,8 @@ def test_colcon_build_installs_every_executable_and_config(colcon_install):
     assert (share / 'package.xml').is_file()
     for cfg in ('hopping.yaml', 'bounding.yaml', 'robot.yaml'):
         assert (share / 'config' / cfg).is_file()
+    for f in ('launch/sim.launch.py', 'launch/robot.launch.py', 'foxglove/trampoline.json'):
+        assert (share / f).is_file(), f
     marker = colcon_install / 'share' / 'ament_index' / 'resource_index' / 'packages'
     assert (marker / 'trampoline_quadruped').is_file()
 
