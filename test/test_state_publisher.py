@@ -278,3 +278,38 @@ def test_bad_helper_inputs_are_counted(ros_context):
             n.destroy_node()
         ex.shutdown()
     assert got[0].vector.y == 0.0
+
+
+def test_fed_source_makes_tf_without_own_subscriptions(ros_context, tmp_path):
+    """The recorder hook with ``fed=True``: the recorder hands in what it receives."""
+    from rclpy.serialization import serialize_message
+
+    from trampoline_quadruped.recording.writer import BagWriter
+    node = Node('fed_recorder', context=ros_context)
+    writer = BagWriter(str(tmp_path / 'fed.mcap'))
+    try:
+        source = record_derived_tf(node, writer, [qos.TF, qos.JOINT_STATES], fed=True)
+        if source is None:
+            pytest.skip('tf2_msgs installed: the recorder records the real /tf')
+        # /robot_description and /sim/odom are not in its topics: those it subscribes itself.
+        subscribed = {s.topic_name for s in node.subscriptions}
+        assert subscribed == {qos.ROBOT_DESCRIPTION, qos.SIM_ODOM}
+        assert record_derived_tf(node, writer, [qos.TF]) is source     # once per node
+        source.feed(qos.ROBOT_DESCRIPTION, serialize_message(String(data=robot_urdf(
+            load_robot_config()))))
+        js = JointState()
+        js.header.stamp = _stamp(BASE_NS)
+        js.name = list(joint_names())
+        js.position = _angles(3)
+        source.feed(qos.JOINT_STATES, serialize_message(js))
+        source.feed('/unrelated', b'\x00\x01\x00\x00')                 # ignored
+        assert source.counters['tf_published'] == 1
+    finally:
+        writer.close()
+        node.destroy_node()
+    by_topic = {}
+    for m in read_ros2_messages(str(tmp_path / 'fed.mcap')):
+        by_topic.setdefault(m.channel.topic, []).append(m)
+    assert [m.log_time_ns for m in by_topic['/tf']] == [BASE_NS]
+    assert len(by_topic['/tf'][0].ros_msg.transforms) == 12
+    assert len(by_topic['/tf_static']) == 1

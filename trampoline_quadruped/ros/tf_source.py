@@ -25,6 +25,8 @@ from ..recording.tf_messages import TF_TYPE, TfBuilder
 #: base_link -> imu_link, identity: the IMU axes are the body axes (state_publisher's
 #: ``imu_frame_id`` default; the URDF has no IMU link).
 IMU_STATIC = ('base_link', 'imu_link', (0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+#: the topics a TfSource reads
+INPUTS = (qos.ROBOT_DESCRIPTION, qos.JOINT_STATES, qos.SIM_ODOM)
 #: sink(topic, stamp ns, TFMessage CDR)
 Sink = Callable[[str, int, bytes], None]
 
@@ -55,12 +57,14 @@ class TfSource:
     :param odom: also publish ``odom -> base_link`` from ``/sim/odom``.
     :param depth: KEEP_LAST depth of the input subscriptions (a recorder wants every sample
         even when its executor lags: give it its own deep history).
+    :param subscribe: input topics to subscribe to here; the others are handed in with
+        :meth:`feed` by a node that receives them anyway (a recorder).
     :raises ValueError: ``urdf`` is malformed.
     """
 
     def __init__(self, node: Node, sink: Sink, urdf: Optional[str] = None,
                  extra_static: Iterable = (), rate_divider: int = 1, odom: bool = True,
-                 depth: int = 100):
+                 depth: int = 100, subscribe: Iterable[str] = INPUTS):
         self._node = node
         self._sink = sink
         self._extra = list(extra_static)
@@ -73,21 +77,36 @@ class TfSource:
         self._n_joint = 0
         self._n_odom = 0
         self._urdf = urdf
+        self._fixed_urdf = urdf is not None
+        self._odom_enabled = bool(odom)
+        subscribe = set(subscribe)
         inputs = QoSProfile(depth=max(1, int(depth)), reliability=qos.RELIABLE.reliability)
         if urdf is not None:
             self.builder = TfBuilder(urdf, self._extra)
-        else:
+        elif qos.ROBOT_DESCRIPTION in subscribe:
             node.create_subscription(String, qos.ROBOT_DESCRIPTION, self._on_description,
                                      qos.LATCHED, raw=True)
-        node.create_subscription(self._raw_type('sensor_msgs.msg', 'JointState'),
-                                 qos.JOINT_STATES, self._on_joints, inputs, raw=True)
-        if odom:
+        if qos.JOINT_STATES in subscribe:
+            node.create_subscription(self._raw_type('sensor_msgs.msg', 'JointState'),
+                                     qos.JOINT_STATES, self._on_joints, inputs, raw=True)
+        if odom and qos.SIM_ODOM in subscribe:
             node.create_subscription(self._raw_type('nav_msgs.msg', 'Odometry'),
                                      qos.SIM_ODOM, self._on_odom, inputs, raw=True)
+        self._feeds = {qos.ROBOT_DESCRIPTION: self._on_description,
+                       qos.JOINT_STATES: self._on_joints, qos.SIM_ODOM: self._on_odom}
 
     @staticmethod
     def _raw_type(module: str, name: str):
         return getattr(__import__(module, fromlist=[name]), name)
+
+    def feed(self, topic: str, data: bytes) -> None:
+        """Hand in one raw message of an input topic received elsewhere (others: ignored)."""
+        handler = self._feeds.get(topic)
+        if handler is None or (topic == qos.SIM_ODOM and not self._odom_enabled):
+            return
+        if topic == qos.ROBOT_DESCRIPTION and self._fixed_urdf:
+            return
+        handler(data)
 
     def _reject(self, what: str, exc: Exception) -> None:
         self.counters['rejected'] += 1
@@ -150,7 +169,7 @@ def tf_definition() -> str:
 
 
 def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = False,
-                      depth: int = 1000) -> Optional[TfSource]:
+                      depth: int = 1000, fed: bool = False) -> Optional[TfSource]:
     """
     Record ``/tf`` and ``/tf_static`` where no node can publish them (no tf2_msgs).
 
@@ -164,6 +183,8 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
     :param topics: the recorder's topic list; nothing happens unless it has ``/tf`` or
         ``/tf_static`` (or ``all_topics``).
     :param depth: subscription depth (the recorder's ``subscription_depth``).
+    :param fed: the recorder hands every message it receives to :meth:`TfSource.feed`, so
+        only the inputs it does not record are subscribed here.
     :returns: the source (the same one on a second call for the same node), or None.
     """
     existing = getattr(node, '_trampoline_derived_tf', None)
@@ -183,6 +204,7 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
 
     def sink(topic: str, stamp_ns: int, data: bytes) -> None:
         writer.push(topic, stamp_ns, data)
-    source = TfSource(node, sink, extra_static=[IMU_STATIC], depth=depth)
+    own = INPUTS if not fed else () if all_topics else [t for t in INPUTS if t not in topics]
+    source = TfSource(node, sink, extra_static=[IMU_STATIC], depth=depth, subscribe=own)
     node._trampoline_derived_tf = source
     return source
