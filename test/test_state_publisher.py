@@ -291,7 +291,8 @@ def test_fed_source_makes_tf_without_own_subscriptions(ros_context, tmp_path):
         source = record_derived_tf(node, writer, [qos.TF, qos.JOINT_STATES], fed=True)
         if source is None:
             pytest.skip('tf2_msgs installed: the recorder records the real /tf')
-        # /robot_description and /sim/odom are not in its topics: those it subscribes itself.
+        # /sim/odom is not in its topics: that one it subscribes itself, and the latched
+        # /robot_description always (transient local).
         subscribed = {s.topic_name for s in node.subscriptions}
         assert subscribed == {qos.ROBOT_DESCRIPTION, qos.SIM_ODOM}
         assert record_derived_tf(node, writer, [qos.TF]) is source     # once per node

@@ -184,7 +184,8 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
         ``/tf_static`` (or ``all_topics``).
     :param depth: subscription depth (the recorder's ``subscription_depth``).
     :param fed: the recorder hands every message it receives to :meth:`TfSource.feed`, so
-        only the inputs it does not record are subscribed here.
+        of ``/joint_states`` and ``/sim/odom`` only those it does not record are subscribed
+        here (``/robot_description`` always is, transient local).
     :returns: the source (the same one on a second call for the same node), or None.
     """
     existing = getattr(node, '_trampoline_derived_tf', None)
@@ -204,7 +205,10 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
 
     def sink(topic: str, stamp_ns: int, data: bytes) -> None:
         writer.push(topic, stamp_ns, data)
-    own = INPUTS if not fed else () if all_topics else [t for t in INPUTS if t not in topics]
+    # /robot_description always on a transient-local subscription of its own: a volatile
+    # recorder hears it only when it is sent again, and has no transforms until then.
+    own = INPUTS if not fed else [qos.ROBOT_DESCRIPTION] + (
+        [] if all_topics else [t for t in INPUTS[1:] if t not in topics])
     source = TfSource(node, sink, extra_static=[IMU_STATIC], depth=depth, subscribe=own)
     node._trampoline_derived_tf = source
     return source
