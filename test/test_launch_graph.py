@@ -29,8 +29,7 @@ LAUNCH_API = {'launch': {'LaunchDescription'},
 
 
 def _run_args(mode, record):
-    return argparse.Namespace(mode=mode, record=record, separate_processes=True, gui=False,
-                              realtime=False)
+    return graph.run_args(mode, record)
 
 
 @pytest.mark.parametrize('mode', ['sim', 'hardware'])
@@ -149,5 +148,7 @@ def test_foxglove_option_of_trampoline_run():
     with pytest.raises(ValueError, match='0..65535'):
         graph.foxglove_command('sim', [], 70000)
     assert graph.start_foxglove(argparse.Namespace(foxglove=None, mode='sim'), []) is None
+    args = graph.run_args('hardware', 'b/', separate_processes=False)
+    assert (args.mode, args.record, args.separate_processes) == ('hardware', 'b/', False)
     with pytest.raises(ValueError, match='mode'):
         graph.node_names('moon', False)

@@ -46,6 +46,15 @@ def node_names(mode: str, record: bool) -> List[str]:
     return names
 
 
+def run_args(mode: str, record: Optional[str] = None,
+             separate_processes: bool = True) -> argparse.Namespace:
+    """Return the arguments ``trampoline run`` would have, every option at its default."""
+    parser = argparse.ArgumentParser(prog='trampoline')
+    _run.register(parser.add_subparsers())
+    argv = ['run', '--mode', mode] + (['--record', record] if record else [])
+    return parser.parse_args(argv + (['--separate-processes'] if separate_processes else []))
+
+
 def node_overrides(name: str, mode: str, record: Optional[str] = None,
                    separate_processes: bool = True) -> Dict[str, object]:
     """
@@ -53,9 +62,7 @@ def node_overrides(name: str, mode: str, record: Optional[str] = None,
 
     :param record: the bag path (``x.mcap`` or ``dir/``), or None for no recorder.
     """
-    args = argparse.Namespace(mode=mode, record=record, separate_processes=separate_processes,
-                              gui=False, realtime=False)
-    out = dict(_run._overrides(name, args))
+    out = dict(_run._overrides(name, run_args(mode, record, separate_processes)))
     if name == 'sim_bridge' and separate_processes:
         # The processes of a launch have no `trampoline run` monitor: wait for the ones here.
         out['min_imu_subscribers'] = sum(
