@@ -121,7 +121,11 @@ def test_bag_has_urdf_and_tf_matching_forward_kinematics(ros_context, tmp_path):
         ex.add_node(n)
     try:
         source = derived or sp.tf
-        assert _spin_until(ex, lambda: driver.joints.get_subscription_count() >= 2
+        # The recorder's /joint_states, plus one of the transform source's own unless the
+        # recorder feeds it (the hook in McapRecorder uses fed=True).
+        joint_subs = sum(1 for n in (rec, sp) for s in n.subscriptions
+                         if s.topic_name == qos.JOINT_STATES)
+        assert _spin_until(ex, lambda: driver.joints.get_subscription_count() >= joint_subs
                            and driver.imu.get_subscription_count() >= 2
                            and source.builder is not None), 'graph did not connect'
         for k in range(N_TICKS):
