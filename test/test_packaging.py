@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = Path(sys.executable).parent
 NODES = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux',
          'teleop_keyboard', 'sim_bridge', 'imu_driver', 'foot_switch_driver',
-         'servo_bus_driver', 'mcap_recorder')
+         'servo_bus_driver', 'mcap_recorder', 'state_publisher', 'foxglove_server')
 
 
 def test_package_xml_format3_declares_ros_dependencies():
@@ -63,6 +63,8 @@ def test_colcon_build_installs_every_executable_and_config(colcon_install):
     assert (share / 'package.xml').is_file()
     for cfg in ('hopping.yaml', 'bounding.yaml', 'robot.yaml'):
         assert (share / 'config' / cfg).is_file()
+    for f in ('launch/sim.launch.py', 'launch/robot.launch.py', 'foxglove/trampoline.json'):
+        assert (share / f).is_file(), f
     marker = colcon_install / 'share' / 'ament_index' / 'resource_index' / 'packages'
     assert (marker / 'trampoline_quadruped').is_file()
 
