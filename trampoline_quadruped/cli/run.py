@@ -27,6 +27,7 @@ CLASSES = {
     'motion_generator': 'MotionGenerator', 'foot_mux': 'FootMux', 'sim_bridge': 'SimBridge',
     'imu_driver': 'ImuDriver', 'foot_switch_driver': 'FootSwitchDriver',
     'servo_bus_driver': 'ServoBusDriver', 'mcap_recorder': 'McapRecorder',
+    'state_publisher': 'StatePublisher',
 }
 #: GIL switch interval while the graph runs (Python's default is 5 ms = one tick).
 SWITCH_INTERVAL_S = 0.005
@@ -65,6 +66,8 @@ def register(subparsers) -> None:
                    'a clear warning when the OS refuses')
     p.add_argument('--cpus', metavar='LIST', default=None,
                    help='pin the graph to these CPUs (e.g. 1 or 0,1)')
+    from . import graph
+    graph.add_foxglove_argument(p)
     p.set_defaults(func=run)
 
 
@@ -91,10 +94,8 @@ def _check_args(args) -> List[str]:
 
 
 def _node_names(args) -> List[str]:
-    names = list(DRIVERS[args.mode]) + list(CONTROLLER)
-    if args.record:
-        names.append('mcap_recorder')
-    return names
+    from . import graph
+    return graph.node_names(args.mode, bool(args.record))
 
 
 def _overrides(name: str, args) -> Dict[str, object]:
@@ -130,13 +131,18 @@ def run(args) -> int:
     # Driver threads (serial readers, the servo bus loop) share the GIL with the executor:
     # the default 5 ms switch interval lets one of them hold it for a whole control tick.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
-    if args.separate_processes:
-        return _run_processes(args, files)
-    from ..ros import realtime
-    realtime.apply_and_report(args.rt_priority,
-                              realtime.parse_cpus(args.cpus) if args.cpus else None,
-                              'trampoline run: ')
-    return _run_in_process(args, files)
+    from . import graph
+    fox = graph.start_foxglove(args, files)
+    try:
+        if args.separate_processes:
+            return _run_processes(args, files)
+        from ..ros import realtime
+        realtime.apply_and_report(args.rt_priority,
+                                  realtime.parse_cpus(args.cpus) if args.cpus else None,
+                                  'trampoline run: ')
+        return _run_in_process(args, files)
+    finally:
+        graph.stop_foxglove(fox)
 
 
 # -- one process -------------------------------------------------------------------------

@@ -94,6 +94,9 @@ class McapRecorder(Node):
             if topic in contract.CONTRACT:
                 self._subscribe(topic, contract.CONTRACT[topic][0])
         self._discover()
+        from trampoline_quadruped.ros.tf_source import record_derived_tf
+        self._derived_tf = record_derived_tf(self, self._writer, self._wanted, self._all,
+                                             self._depth, fed=True)
         self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.get_logger().info(
             f'recording {"all topics" if self._all else ", ".join(self._wanted)} to '
@@ -176,10 +179,13 @@ class McapRecorder(Node):
             self._defs.has_header(type_name), self._type_hash(topic)))
         self._fresh_qos[topic] = False
         reliable = self._request_reliable(topic)
+        pubs = self._pub_infos(topic)
+        latched = bool(pubs) and all(
+            p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=self._depth,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.VOLATILE)
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
         old = self._subs.pop(topic, None)
         if old is not None:
             self.destroy_subscription(old)
@@ -199,6 +205,8 @@ class McapRecorder(Node):
                     info.topic, info.msg_type, info.definition, self._offered(topic, fallback),
                     info.has_header, info.type_hash or self._type_hash(topic)))
         self._writer.push(topic, now, data)
+        if self._derived_tf is not None:
+            self._derived_tf.feed(topic, data)
 
     def _discover(self) -> None:
         if self._closed:
