@@ -169,10 +169,14 @@ TOPICS = {
 def record(output, n=400, **kwargs):
     w = BagWriter(str(output), **kwargs)
     for topic, (typ, _, qos) in TOPICS.items():
-        w.add_topic(TopicInfo(topic, typ, DEFS.full_text(typ), qos, DEFS.has_header(typ)))
+        w.add_topic(TopicInfo(topic, typ, DEFS.full_text(typ), qos))
     for i in range(n):
         for topic, (_, make, _) in TOPICS.items():
-            w.push(topic, 1_000_000_000 + i * 5_000_000, make(i))
+            # /imu/data: a send time 1 ms before the receive time, never the header stamp
+            # (header() stamps 10 s + i * 5 ms); /foot_contacts: the rmw gave 0; /cmd_vel:
+            # none given.
+            send = {'/imu/data': 999_000_000 + i * 5_000_000, '/foot_contacts': 0}.get(topic)
+            w.push(topic, 1_000_000_000 + i * 5_000_000, make(i), send)
     w.close()
     return w
 
@@ -205,12 +209,14 @@ def test_writer_file_is_a_rosbag2_mcap(tmp_path):
             assert message.log_time == 1_000_000_000 + i * 5_000_000
             decoded = decoders.decoder_for('cdr', schema)(message.data)
             if channel.topic == '/imu/data':
+                assert message.publish_time == 999_000_000 + i * 5_000_000
                 stamp = decoded.header.stamp.sec * 10 ** 9 + decoded.header.stamp.nanosec
-                assert message.publish_time == stamp
+                assert stamp == 10 * 10 ** 9 + i * 5_000_000 != message.publish_time
                 assert decoded.angular_velocity.y == float(i)
-            elif channel.topic == '/cmd_vel':
+            else:  # no send time given (/cmd_vel) or 0 (/foot_contacts): the receive time
                 assert message.publish_time == message.log_time
-                assert decoded.linear.x == float(i)
+                if channel.topic == '/cmd_vel':
+                    assert decoded.linear.x == float(i)
         assert seen == dict.fromkeys(TOPICS, 400)
     with AnyReader([path]) as any_reader:
         counts = {c.topic: c.msgcount for c in any_reader.connections}
@@ -381,7 +387,7 @@ def test_recording_resumes_when_disk_space_comes_back(tmp_path):
     w = BagWriter(str(out), max_bytes=20_000, chunk_bytes=5_000, retry_s=0.0,
                   opener=lambda p: io.BufferedWriter(FillingDisk(p, limit['bytes']), 4096))
     for topic, (typ, _, qos) in TOPICS.items():
-        w.add_topic(TopicInfo(topic, typ, DEFS.full_text(typ), qos, DEFS.has_header(typ)))
+        w.add_topic(TopicInfo(topic, typ, DEFS.full_text(typ), qos))
 
     def push(a, b):
         for i in range(a, b):

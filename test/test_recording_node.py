@@ -127,6 +127,7 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
     assert spin_until(ex, lambda: all(p.get_subscription_count() >= 1 for p in pubs.values()),
                       10.0), 'recorder did not match every publisher'
     sent = dict.fromkeys(pubs, 0)
+    wall_start = time.time_ns()
     period = 1.0 / RATE_HZ
     start = time.monotonic()
     ticks = int(SOAK_S * RATE_HZ)
@@ -146,6 +147,7 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
     spin_until(ex, lambda: all(written.get(t, 0) >= n for t, n in sent.items()), 30.0)
     spin_until(ex, lambda: False, 0.3)  # the recorder's own /diagnostics count there too
     segments = rec.close()
+    wall_end = time.time_ns()
     assert rec.dropped == 0 and rec.error is None
     assert len(segments) >= 1 and all(p.exists() for p in segments)
 
@@ -167,6 +169,7 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
     assert rec.written >= total
 
     # independent reader 2: mcap_ros2's decoder, plus profile / encodings / publish time
+    last_pub = {}
     for seg in segments:
         # mcap_ros2 caches decoders by schema id, and ids are per file: one factory per
         # segment (one factory for all of them fails on the 60 s soak's third segment).
@@ -187,12 +190,12 @@ def test_lossless_every_contract_topic_at_200hz(ctx, tmp_path, capsys):
                 idx = index_of(channel.topic, msg)
                 if idx is None:
                     continue
-                if hasattr(msg, 'header'):
-                    s = msg.header.stamp
-                    assert message.publish_time == s.sec * 10 ** 9 + s.nanosec
-                    assert message.publish_time == BASE_NS + idx * 5_000_000
-                else:
-                    assert message.publish_time == message.log_time
+                # rosbag2's times: send time <= receive time, both inside the run, in
+                # publish order per topic; the header stamps (2023) play no part.
+                assert wall_start <= message.publish_time <= message.log_time <= wall_end
+                last = last_pub.get(channel.topic, 0)
+                assert message.publish_time >= last, f'{channel.topic}: send times reordered'
+                last_pub[channel.topic] = message.publish_time
 
 
 def _cls(topic):
@@ -246,3 +249,108 @@ def test_bad_parameters_are_refused(ctx, tmp_path):
     with pytest.raises(ValueError, match='empty'):
         McapRecorder(context=ctx, parameter_overrides=[
             Parameter('output', value=str(tmp_path / 'y.mcap')), Parameter('topics', value=[''])])
+
+
+#: a DiagnosticArray topic of its own: the recorder's /diagnostics would mix in
+DIAG = '/far/diagnostics'
+
+
+def _received(ex, rec, topic, n):
+    """Spin until the recorder has written ``n`` messages of ``topic`` (so received them)."""
+    return spin_until(ex, lambda: rec._writer.topic_counts.get(topic, 0) >= n, 5.0)
+
+
+def _record_times(ctx, tmp_path, name, overrides, publish):
+    """
+    Record what ``publish(node, ex, k)`` sends; return {topic: [(log, publish, msg)]}.
+
+    ``publish`` returns the wall time window (before, after) [ns] of message ``k``'s send
+    and receipt by the recorder.
+    """
+    out = tmp_path / f'{name}.mcap'
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(out)),
+        Parameter('topics', value=['/imu/data', '/clock', DIAG])] + overrides)
+    node = Node(f'{name}_publisher', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec)
+    ex.add_node(node)
+    windows = publish(node, ex, rec)
+    segments = rec.close()
+    assert rec.dropped == 0 and rec.error is None
+    got = {}
+    for topic, log_ns, pub_ns, msg in reader.decode_messages(segments[0]):
+        got.setdefault(topic, []).append((log_ns, pub_ns, msg))
+    return got, windows
+
+
+def _publish_far_off_stamps(node, ex, rec):
+    """Imu (header stamp 1 s), diagnostics (header stamp year 2100), /clock (sec 7)."""
+    pubs = {'/imu/data': node.create_publisher(Imu, '/imu/data', contract.SENSOR),
+            DIAG: node.create_publisher(DiagnosticArray, DIAG, contract.RELIABLE),
+            '/clock': node.create_publisher(Clock, '/clock', contract.RELIABLE)}
+    assert spin_until(ex, lambda: all(p.get_subscription_count() >= 1
+                                      for p in pubs.values()), 10.0)
+    windows = {t: [] for t in pubs}
+    for k in range(20):
+        for topic, pub in pubs.items():
+            if topic == '/imu/data':
+                msg = Imu()
+                msg.header.stamp = Time(sec=1, nanosec=k)
+                msg.angular_velocity.x = float(k)
+            elif topic == DIAG:
+                msg = DiagnosticArray()
+                msg.header.stamp = Time(sec=4_102_444_800 + k)  # 2100-01-01
+                msg.status = [DiagnosticStatus(name='far', message=str(k))]
+            else:
+                msg = Clock(clock=Time(sec=7, nanosec=k))
+            before = time.time_ns()
+            pub.publish(msg)
+            assert _received(ex, rec, topic, k + 1), f'{topic} {k} not received'
+            windows[topic].append((before, time.time_ns()))
+    return windows
+
+
+def test_log_and_publish_times_are_receive_and_send_times_not_header_stamps(ctx, tmp_path):
+    got, windows = _record_times(ctx, tmp_path, 'times', [], _publish_far_off_stamps)
+    for topic, win in windows.items():
+        ours = got[topic]
+        assert len(ours) == len(win) == 20, topic
+        for (log, pub, m), (before, after) in zip(ours, win):
+            # sent after `before`, received before the recorder's callback returned
+            assert before <= pub <= log <= after, (topic, before, pub, log, after)
+        stamps = [m.header.stamp.sec * 10 ** 9 + m.header.stamp.nanosec
+                  if hasattr(m, 'header') else m.clock.sec * 10 ** 9 + m.clock.nanosec
+                  for _, _, m in ours]
+        assert all(abs(pub - s) > 10 ** 17 for (_, pub, _), s in zip(ours, stamps))
+        pubs = [pub for _, pub, _ in ours]
+        assert pubs == sorted(pubs) and len(set(pubs)) == len(pubs)
+
+
+def test_sim_time_log_time_follows_the_clock_publish_time_stays_the_send_time(ctx, tmp_path):
+    def publish(node, ex, rec):
+        clock = node.create_publisher(Clock, '/clock', contract.RELIABLE)
+        imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        assert spin_until(ex, lambda: clock.get_subscription_count() >= 1
+                          and imu.get_subscription_count() >= 1, 10.0)
+        windows = []
+        for k in range(10):
+            clock.publish(Clock(clock=Time(sec=100 + k)))   # the recorder's ROS time
+            assert spin_until(ex, lambda: rec.get_clock().now().nanoseconds
+                              == (100 + k) * 10 ** 9, 5.0)
+            before = time.time_ns()
+            msg = Imu()
+            msg.header.stamp = Time(sec=1)
+            msg.angular_velocity.x = float(k)
+            imu.publish(msg)
+            assert _received(ex, rec, '/imu/data', k + 1)
+            windows.append((before, time.time_ns()))
+        return windows
+
+    got, windows = _record_times(ctx, tmp_path, 'simtime',
+                                 [Parameter('use_sim_time', value=True)], publish)
+    imu = got['/imu/data']
+    assert [int(m.angular_velocity.x) for _, _, m in imu] == list(range(10))
+    for k, ((log, pub, _), (before, after)) in enumerate(zip(imu, windows)):
+        assert log == (100 + k) * 10 ** 9          # sim time when it arrived
+        assert before <= pub <= after              # wall send time, as rosbag2 Jazzy

@@ -10,7 +10,7 @@ second). ``/diagnostics`` reports written / dropped counters; SIGINT and SIGTERM
 open segment.
 """
 import importlib
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Tuple
 
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
@@ -89,6 +89,7 @@ class McapRecorder(Node):
         self._skipped: Dict[str, str] = {}
         self._closed = False
         self._rx_clock = self.get_clock()
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._diag = Diagnostics(self, 'recording', self._status)
         for topic in self._wanted:
             if topic in contract.CONTRACT:
@@ -173,7 +174,7 @@ class McapRecorder(Node):
         fallback = contract.CONTRACT[topic][1] if topic in contract.CONTRACT else None
         self._writer.add_topic(TopicInfo(
             topic, type_name, definition, self._offered(topic, fallback),
-            self._defs.has_header(type_name), self._type_hash(topic)))
+            self._type_hash(topic)))
         self._fresh_qos[topic] = False
         reliable = self._request_reliable(topic)
         qos = QoSProfile(
@@ -184,11 +185,28 @@ class McapRecorder(Node):
         if old is not None:
             self.destroy_subscription(old)
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+            cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos,
+            raw=True)
         self._sub_reliable[topic] = reliable
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        now = self._rx_clock.now().nanoseconds
+    def _times(self, info) -> Tuple[int, Optional[int]]:
+        """
+        (log time, publish time) in ns as rosbag2's recorder takes them (Jazzy).
+
+        ``info`` is rclpy's message info dict (``source_timestamp``, ``received_timestamp``:
+        system time, ns). With ``use_sim_time`` the log time is the node clock, so a bag of a
+        simulation is on the simulation's time line; the publish time stays the send time.
+        An rmw that gives no time (0 or missing) falls back to the node clock / receive time.
+        """
+        info = info if isinstance(info, dict) else {}
+        sent = info.get('source_timestamp') or None
+        received = None if self._sim_time else info.get('received_timestamp') or None
+        if received is None:
+            received = self._rx_clock.now().nanoseconds
+        return int(received), None if sent is None else int(sent)
+
+    def _on_message(self, topic: str, data: bytes, info=None) -> None:
+        now, sent = self._times(info)
         if not self._fresh_qos.get(topic, True):
             # First message: the publisher is matched, so its offered QoS is known now.
             self._fresh_qos[topic] = True
@@ -197,8 +215,8 @@ class McapRecorder(Node):
                 fallback = contract.CONTRACT[topic][1] if topic in contract.CONTRACT else None
                 self._writer.add_topic(TopicInfo(
                     info.topic, info.msg_type, info.definition, self._offered(topic, fallback),
-                    info.has_header, info.type_hash or self._type_hash(topic)))
-        self._writer.push(topic, now, data)
+                    info.type_hash or self._type_hash(topic)))
+        self._writer.push(topic, now, data, sent)
 
     def _discover(self) -> None:
         if self._closed:

@@ -4,10 +4,12 @@ ROS 2 MCAP bags written as rosbag2's MCAP storage writes them, from a queue on a
 File format (what ``ros2 bag``, Foxglove, ``rosbags`` and ``mcap_ros2`` expect): profile
 ``ros2``; one schema per type, encoding ``ros2msg``, data = the full definition
 (:mod:`.msgdefs`); one channel per topic, message encoding ``cdr``, metadata
-``offered_qos_profiles`` (:mod:`.qos`) and ``topic_type_hash``; message log time = receive
-time, publish time = the header stamp where the type starts with a ``std_msgs/Header``
-(else the receive time); zstd chunks with message indexes; statistics, summary and summary
-offsets; a ``rosbag2`` metadata record with the segment's ``serialized_metadata``.
+``offered_qos_profiles`` (:mod:`.qos`) and ``topic_type_hash``; message log time = the
+receive time and publish time = the publisher's send time, both given by the caller with
+each message (``rosbag2`` Jazzy: ``recv_timestamp`` / ``send_timestamp``, from the rmw
+message info), never read from the message's header stamp; zstd chunks with message
+indexes; statistics, summary and summary offsets; a ``rosbag2`` metadata record with the
+segment's ``serialized_metadata``.
 
 Crash safety: each segment is written as ``<final name>.part`` and renamed to its final name
 once its summary is on disk. Segments rotate by size and by duration, so a SIGKILL or a power
@@ -36,8 +38,6 @@ from typing import Callable, Dict, List, Optional, Tuple
 from mcap.writer import CompressionType, IndexType, Writer
 import yaml
 
-from .cdr import header_stamp_ns
-
 LIBRARY = 'trampoline_quadruped mcap_recorder'
 PART_SUFFIX = '.part'
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
@@ -46,17 +46,12 @@ COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
 
 @dataclass(frozen=True)
 class TopicInfo:
-    """
-    What a channel needs: name, type (``pkg/msg/Type``), full definition, QoS YAML.
-
-    ``has_header``: the type's first field is a ``std_msgs/Header`` (publish time = stamp).
-    """
+    """What a channel needs: name, type (``pkg/msg/Type``), definition, QoS YAML, type hash."""
 
     topic: str
     msg_type: str
     definition: str
     offered_qos_profiles: str = ''
-    has_header: bool = False
     type_hash: str = ''
 
 
@@ -137,7 +132,7 @@ class _Segment:
         """Bytes on disk plus the uncompressed size of the open chunk."""
         return self._stream.tell() + self.pending_bytes
 
-    def write(self, info: TopicInfo, log_ns: int, data: bytes) -> None:
+    def write(self, info: TopicInfo, log_ns: int, data: bytes, pub_ns: int) -> None:
         cid = self._channels.get(info.topic)
         if cid is None:
             sid = self._schemas.get(info.msg_type)
@@ -149,11 +144,9 @@ class _Segment:
             meta['topic_type_hash'] = info.type_hash
             cid = self._writer.register_channel(info.topic, 'cdr', sid, meta)
             self._channels[info.topic] = cid
-        pub_ns = header_stamp_ns(data) if info.has_header else None
         seq = self._sequence.get(info.topic, 0) + 1
         self._sequence[info.topic] = seq
-        self._writer.add_message(cid, log_ns, data, log_ns if pub_ns is None else pub_ns,
-                                 sequence=seq & 0xFFFFFFFF)
+        self._writer.add_message(cid, log_ns, data, pub_ns, sequence=seq & 0xFFFFFFFF)
         s = self.stats
         s.message_count += 1
         s.topic_counts[info.topic] = s.topic_counts.get(info.topic, 0) + 1
@@ -292,14 +285,23 @@ class BagWriter:
     def known_topics(self) -> Dict[str, TopicInfo]:
         return dict(self._topics)
 
-    def push(self, topic: str, recv_ns: int, data: bytes) -> bool:
-        """Queue one message; False (and counted as dropped) if it cannot be queued."""
+    def push(self, topic: str, recv_ns: int, data: bytes, send_ns: Optional[int] = None
+             ) -> bool:
+        """
+        Queue one message; False (and counted as dropped) if it cannot be queued.
+
+        :param recv_ns: receive time [ns] -> the MCAP log time.
+        :param send_ns: the publisher's send time [ns] -> the MCAP publish time; None or
+            <= 0 (the middleware did not give one) -> the receive time.
+        """
         self.received += 1
         if self._closed:
             self.dropped_queue += 1
             return False
+        recv_ns = int(recv_ns)
+        send_ns = recv_ns if send_ns is None or send_ns <= 0 else int(send_ns)
         try:
-            self._queue.put_nowait((topic, int(recv_ns), bytes(data)))
+            self._queue.put_nowait((topic, recv_ns, bytes(data), send_ns))
         except queue.Full:
             self.dropped_queue += 1
             return False
@@ -346,7 +348,7 @@ class BagWriter:
             self._housekeeping()
         self._finish_segment()
 
-    def _write(self, topic: str, recv_ns: int, data: bytes) -> None:
+    def _write(self, topic: str, recv_ns: int, data: bytes, send_ns: int) -> None:
         info = self._topics.get(topic)
         if info is None:
             self.dropped_error += 1
@@ -362,7 +364,7 @@ class BagWriter:
                 self.dropped_error += 1
                 return
         try:
-            seg.write(info, recv_ns, data)
+            seg.write(info, recv_ns, data, send_ns)
             self.written += 1
             self.topic_counts[topic] = self.topic_counts.get(topic, 0) + 1
             if seg.pending_bytes >= self._chunk_bytes:
