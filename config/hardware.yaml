@@ -26,7 +26,8 @@ foot_switch_driver:
     board_rate: 1000.0            # Hz, frame rate of the firmware
     debounce: 0.005               # s (5 ms = 1 control tick)
     publish_rate: 200.0           # Hz; changes are published at once as well
-    stale_timeout: 0.05
+    stale_timeout: 0.05           # s without a frame -> silent, ERROR
+    freeze_timeout: 0.05          # s of frames whose counter does not advance -> silent, ERROR
 
 servo_bus_driver:
   ros__parameters:

@@ -189,6 +189,74 @@ def test_foot_switch_corrupt_frames_and_unplug(feet_graph):
     assert g.wait(lambda: _contacts(g)[-1][1] == [1.0] * 4, 5.0)
 
 
+def _diag_messages(g, since):
+    name = g.driver.get_name()
+    return [(m.status[0].level[0], m.status[0].message) for t, m in g.msgs['/diagnostics']
+            if t >= since and m.status and m.status[0].name.startswith(name)]
+
+
+def test_foot_switch_frozen_board_and_stopped_stream_stop_contacts_then_recover(ros_context):
+    freeze_timeout = 0.1
+    sim = FootSwitchSimulator(1000.0).start()
+    drv = FootSwitchDriver(context=ros_context, parameter_overrides=[
+        Parameter('port', value=sim.path), Parameter('debounce', value=0.005),
+        Parameter('freeze_timeout', value=freeze_timeout)])
+    g = Graph(ros_context, drv)
+    g.sub('/foot_contacts', JointState, SENSOR)
+    g.start()
+    try:
+        sim.pressed[:] = [True, False, False, True]
+        assert g.wait(lambda: g.msgs['/foot_contacts']
+                      and _contacts(g)[-1][1] == [1.0, 0.0, 0.0, 1.0], 4.0)
+        # Frozen board: the same frame (counter and switches) again and again, while the
+        # feet really lift. Before, the driver took it for a still robot.
+        repeats_before = drv.parser.repeated_frames
+        t_freeze = time.monotonic()
+        sim.frozen = True
+        sim.pressed[:] = False
+        assert g.wait(lambda: drv.last_transition[0] == 'frozen', 3.0)
+        assert g.wait(lambda: any(lvl == ERROR and 'frozen' in text and 'stuck at' in text
+                                  for lvl, text in _diag_messages(g, t_freeze)), 3.0)
+        detected = drv.last_transition[1] - drv.last_advance_mono
+        # Never a publication more than freeze_timeout after the last advancing frame.
+        assert drv.last_publish_mono - drv.last_advance_mono <= freeze_timeout
+        n = len(g.msgs['/foot_contacts'])
+        frames = drv.parser.frames
+        time.sleep(0.5)
+        assert len(g.msgs['/foot_contacts']) == n            # silent while frozen ...
+        assert drv.parser.frames > frames + 100              # ... though frames kept coming
+        assert drv.parser.repeated_frames > repeats_before + 100
+        assert drv.transport.connected
+        assert all(p == [1.0, 0.0, 0.0, 1.0] for t, p in _contacts(g) if t >= t_freeze)
+        # The counter advances again: the real state comes through, ERROR clears.
+        t_thaw = time.monotonic()
+        sim.frozen = False
+        assert g.wait(lambda: _contacts(g)[-1][1] == [0.0] * 4, 3.0)
+        assert g.wait(lambda: any(lvl == 0 for lvl, _ in _diag_messages(g, t_thaw)), 3.0)
+        assert drv.freezes == 1 and drv.last_transition[0] is None
+        # A counter jump: 25 frames lost on the board side, counted, still live.
+        lost, jumps = drv.parser.lost_frames, drv.parser.seq_jumps
+        sim.lose(25)
+        assert g.wait(lambda: drv.parser.lost_frames >= lost + 25, 3.0)
+        assert drv.parser.seq_jumps == jumps + 1 and drv.freezes == 1
+        # The board stops sending (port still open): stopped, silent, then back.
+        t_quiet = time.monotonic()
+        sim.silent = True
+        assert g.wait(lambda: any(lvl == ERROR and 'no frames' in text
+                                  for lvl, text in _diag_messages(g, t_quiet)), 3.0)
+        n = len(g.msgs['/foot_contacts'])
+        time.sleep(0.3)
+        assert len(g.msgs['/foot_contacts']) == n and drv.stops == 1
+        sim.silent = False
+        sim.pressed[:] = True
+        assert g.wait(lambda: _contacts(g)[-1][1] == [1.0] * 4, 3.0)
+        print(f'frozen board detected {1e3 * detected:.1f} ms after the last advancing '
+              f'frame (freeze_timeout {1e3 * freeze_timeout:.0f} ms)')
+    finally:
+        g.stop()
+        sim.close()
+
+
 @pytest.fixture
 def servo_graph(ros_context):
     sim = ServoBusSimulator().start()

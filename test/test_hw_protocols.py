@@ -227,11 +227,67 @@ def test_foot_switch_parser_split_garbage_crc_and_seq_gaps():
     p = fsp.Parser()
     out = p.feed(b'\xa5\xa5\x00' + frames)
     assert [f.seq for f in out] == [250, 251, 252, 0, 1]
-    assert p.lost_frames == 3  # 253, 254, 255 missing
+    assert p.lost_frames == 3 and p.seq_jumps == 1  # 253, 254, 255 missing
     bad = bytearray(fsp.encode(3, 1))
     bad[3] |= 0x10  # a reserved bit set: rejected
     bad[4] = fsp.crc8(bytes(bad[2:4]))
     assert p.feed(bytes(bad)) == [] and p.bad_crc == 1
+
+
+def _frames(seqs, bits=0b0011):
+    return b''.join(fsp.encode(q, bits) for q in seqs)
+
+
+def test_foot_switch_counter_advance_repeats_and_jumps():
+    p = fsp.Parser()
+    out = p.feed(_frames([5, 6, 6, 6, 7, 10]))
+    assert [f.seq for f in out] == [5, 6, 6, 6, 7, 10]
+    assert [f.advance for f in out] == [None, 1, 0, 0, 1, 3]
+    assert [f.repeated for f in out] == [False, False, True, True, False, False]
+    assert p.repeated_frames == 2 and p.lost_frames == 2 and p.seq_jumps == 1
+    assert p.last_seq == 10 and p.frames == 6
+    stats = p.stats()
+    assert stats['repeated_frames'] == 2 and stats['seq_jumps'] == 1
+    # A frozen board: the very same 5 bytes again and again.
+    frozen = fsp.encode(11, 0b1000)
+    out = p.feed(frozen * 50)
+    assert [f.advance for f in out] == [1] + [0] * 49
+    assert p.repeated_frames == 51 and p.lost_frames == 2  # repeats are not lost frames
+    p.reset()
+    assert p.last_seq is None and p.feed(frozen)[0].advance is None
+
+
+@pytest.mark.parametrize('seqs, advances, lost', [
+    ([254, 255, 0, 1], [None, 1, 1, 1], 0),        # wraps without a gap
+    ([255, 2], [None, 3], 2),                      # 0 and 1 lost across the wrap
+    ([0, 255], [None, 255], 254),                  # backwards = a long gap, mod 256
+    ([200, 200], [None, 0], 0),                    # repeat at any value
+])
+def test_foot_switch_counter_wraparound(seqs, advances, lost):
+    p = fsp.Parser()
+    assert [f.advance for f in p.feed(_frames(seqs))] == advances
+    assert p.lost_frames == lost
+
+
+def test_foot_switch_every_corrupted_byte_is_rejected_never_raises():
+    good = [fsp.encode(q, q & 0x0F) for q in (1, 2, 3, 4)]
+    stream = b''.join(good)
+    originals = {(q, q & 0x0F) for q in (1, 2, 3, 4)}
+    for i in range(2 * fsp.FRAME_LEN):                  # every byte of frames 1 and 2
+        for v in range(256):
+            if v == stream[i]:
+                continue
+            bad = bytearray(stream)
+            bad[i] = v
+            p = fsp.Parser()
+            out = p.feed(bytes(bad))
+            got = [(f.seq, f.bits) for f in out]
+            # CRC-8 catches every single-byte error: the hit frame never comes out, and
+            # nothing that was not sent does; frames 3 and 4 always do.
+            hit = i // fsp.FRAME_LEN + 1
+            assert (hit, hit & 0x0F) not in got, (i, v)
+            assert set(got) <= originals and got[-2:] == [(3, 3), (4, 4)], (i, v)
+            assert p.bad_crc + p.dropped_bytes > 0
 
 
 def test_debounce_is_time_based():

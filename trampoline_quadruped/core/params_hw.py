@@ -47,6 +47,10 @@ FOOT_SWITCH_DRIVER: Tuple[ParamSpec, ...] = (
               'published at once)', 'Hz', 1.0, 2000.0),
     ParamSpec('stale_timeout', 0.05, 'no frame for this long -> stop publishing, ERROR on '
               '/diagnostics', 's', 0.005, 10.0),
+    ParamSpec('freeze_timeout', 0.05, 'frames keep coming but their sequence counter has not '
+              'advanced for this long (a frozen board resending one frame) -> stop '
+              'publishing, ERROR on /diagnostics; the next advancing frame recovers', 's',
+              0.002, 10.0),
 )
 
 SERVO_BUS_DRIVER: Tuple[ParamSpec, ...] = (

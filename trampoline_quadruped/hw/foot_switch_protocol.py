@@ -5,7 +5,9 @@ Frame, 5 bytes, streamed by the board at a fixed rate (reference firmware: 1 kHz
 
     0xA5 0x5A | SEQ | SWITCHES | CRC8
 
-- ``SEQ``: 0..255, +1 per frame (wraps); a gap counts lost frames.
+- ``SEQ``: 0..255, +1 per frame slot (wraps 255 -> 0); never repeated by a working board.
+  A gap counts lost frames; the same SEQ again is a repeated frame (a frozen board or
+  bridge resending its last buffer), which :class:`Parser` flags and the driver drops.
 - ``SWITCHES``: bit 0 LF, bit 1 RF, bit 2 LH, bit 3 RH; 1 = pressed (contact); bits 4..7
   are zero (a frame with any of them set is rejected as corrupt).
 - ``CRC8``: CRC-8 (polynomial 0x07, init 0x00, no reflection, no final xor:
@@ -13,7 +15,7 @@ Frame, 5 bytes, streamed by the board at a fixed rate (reference firmware: 1 kHz
 
 The raw switch bits are debounced in the driver by time (:class:`Debouncer`). No I/O here.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
@@ -64,10 +66,24 @@ def encode(seq: int, switches) -> bytes:
 
 @dataclass(frozen=True)
 class SwitchFrame:
-    """A decoded frame: ``seq`` and ``pressed`` bool (4,) in leg order."""
+    """
+    A decoded frame: ``seq``, the raw switch ``bits`` and ``pressed`` bool (4,) in leg order.
+
+    ``advance`` is how far the counter moved since the previous frame the parser accepted,
+    modulo 256: 1 normally, ``1 + lost`` after lost frames, 0 for a repeated counter, None
+    for the first frame after a (re)start. (A gap of a multiple of 256 frames reads as a
+    repeat or as no gap: at 1 kHz that is 256 ms of silence, which the driver reports as a
+    stopped stream anyway.)
+    """
 
     seq: int
     bits: int
+    advance: Optional[int] = field(default=None, compare=False)  # context, not content
+
+    @property
+    def repeated(self) -> bool:
+        """The counter did not move: this frame carries no new reading."""
+        return self.advance == 0
 
     @property
     def pressed(self) -> np.ndarray:
@@ -78,11 +94,13 @@ class Parser(StreamParser):
     """
     Incremental parser; ``feed`` never raises.
 
-    Counters: ``bad_crc``, ``resyncs``, ``dropped_bytes``, ``frames``, ``lost_frames``
-    (sequence gaps).
+    Counters: ``frames`` (valid frames, repeats included), ``bad_crc`` (CRC failures and
+    reserved bits set), ``lost_frames`` (frames missing in sequence gaps), ``seq_jumps``
+    (gaps), ``repeated_frames`` (same counter as the previous frame), ``resyncs``,
+    ``dropped_bytes``. :attr:`last_seq` is the counter of the last valid frame.
     """
 
-    COUNTERS = ('frames', 'bad_crc', 'lost_frames')
+    COUNTERS = ('frames', 'bad_crc', 'lost_frames', 'seq_jumps', 'repeated_frames')
 
     def __init__(self):
         super().__init__()
@@ -90,6 +108,13 @@ class Parser(StreamParser):
         self.frames = 0
         self.bad_crc = 0
         self.lost_frames = 0
+        self.seq_jumps = 0
+        self.repeated_frames = 0
+
+    @property
+    def last_seq(self) -> Optional[int]:
+        """Counter of the last valid frame (None before the first or after a reset)."""
+        return self._last_seq
 
     def reset(self) -> None:
         """Forget the partial frame and the sequence (after a reconnect)."""
@@ -110,11 +135,17 @@ class Parser(StreamParser):
                 self._skip(1)
                 continue
             del buf[:FRAME_LEN]
+            advance = None
             if self._last_seq is not None:
-                self.lost_frames += (seq - self._last_seq - 1) % 256
+                advance = (seq - self._last_seq) % 256
+                if advance == 0:
+                    self.repeated_frames += 1
+                elif advance > 1:
+                    self.seq_jumps += 1
+                    self.lost_frames += advance - 1
             self._last_seq = seq
             self.frames += 1
-            out.append(SwitchFrame(seq, bits))
+            out.append(SwitchFrame(seq, bits, advance))
 
 
 class Debouncer:

@@ -212,7 +212,10 @@ class FootSwitchSimulator(PtyDevice):
     The foot-switch board: one 5-byte frame per tick at ``rate_hz``.
 
     :attr:`pressed` bool (4,) is the true switch state; :meth:`bounce` makes a switch
-    chatter for a while before settling.
+    chatter for a while before settling. Faults: :attr:`frozen` (a stuck board: the last
+    frame is sent again every tick, counter and switches unchanged), :attr:`silent` (no
+    frames, port still open), :meth:`lose` (skip frames: a counter jump), and
+    :attr:`corrupt_every` (a bad CRC every N frames).
     """
 
     def __init__(self, rate_hz: float = 1000.0, name: str = 'feet'):
@@ -221,23 +224,44 @@ class FootSwitchSimulator(PtyDevice):
         self.seq = 0
         self._bounce: Dict[int, float] = {}
         self.corrupt_every = 0
+        self.frozen = False
+        self.silent = False
+        self._skip = 0
+        self._last_frame: Optional[bytes] = None
+        self.frames_sent = 0
 
     def bounce(self, leg: int, duration_s: float) -> None:
         """Leg ``leg`` reads random values for ``duration_s`` before :attr:`pressed`."""
         self._bounce[leg] = time.monotonic() + duration_s
 
+    def lose(self, n: int) -> None:
+        """Drop the next ``n`` frames (their counter values are used up: a jump of ``n``)."""
+        self._skip += int(n)
+
     def on_tick(self, t: float) -> None:
+        if self.silent:
+            return
+        if self.frozen and self._last_frame is not None:
+            self.write(self._last_frame)
+            self.frames_sent += 1
+            return
         raw = self.pressed.copy()
         for leg, until in list(self._bounce.items()):
             if t < until:
                 raw[leg] = bool(self.seq & 1)  # chatter every frame
             else:
                 del self._bounce[leg]
-        frame = fsp.encode(self.seq, raw)
-        if self.corrupt_every and self.seq % self.corrupt_every == 0:
+        seq, self.seq = self.seq, (self.seq + 1) & 0xFF
+        frame = fsp.encode(seq, raw)
+        if self._skip > 0:
+            self._skip -= 1
+            return
+        if self.corrupt_every and seq % self.corrupt_every == 0:
             frame = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+        else:
+            self._last_frame = frame
         self.write(frame)
-        self.seq = (self.seq + 1) & 0xFF
+        self.frames_sent += 1
 
 
 class ServoBusSimulator(PtyDevice):

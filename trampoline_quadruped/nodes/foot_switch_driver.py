@@ -1,6 +1,7 @@
 """foot_switch_driver: foot-switch board on serial -> /foot_contacts (sensor_msgs/JointState)."""
 import threading
 import time
+from typing import Optional, Tuple
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -15,6 +16,8 @@ from ..ros.qos import FOOT_CONTACTS, SENSOR
 from ..ros.spin import run_node
 
 NAME = 'foot_switch_driver'
+STOPPED = 'stopped'
+FROZEN = 'frozen'
 
 
 class FootSwitchDriver(Node):
@@ -24,7 +27,13 @@ class FootSwitchDriver(Node):
     Frames are debounced on the board's clock (sequence number / ``board_rate``), so USB
     batching does not shorten the debounce. A debounced change is published at once from
     the reader thread; a steady-clock timer republishes the state at ``publish_rate``
-    while frames keep coming.
+    while the board is live. Live means: a frame within ``stale_timeout`` and a frame whose
+    sequence counter advanced within ``freeze_timeout``. A frame with the same counter as
+    the previous one carries no new reading: it is counted (``repeated_frames``) and
+    dropped, so a frozen board that resends one frame is told from a still robot. While
+    not live nothing is published (the mux's contacts timeout fires), ``/diagnostics``
+    is ERROR with the reason (sent at once on the transition), and the next advancing frame
+    recovers.
     """
 
     def __init__(self, **kwargs):
@@ -35,9 +44,18 @@ class FootSwitchDriver(Node):
         self.parser = fsp.Parser()
         self.debouncer = fsp.Debouncer(p['debounce'])
         self._board_ns = 0
-        self._last_seq = None
-        self._last_frame_mono = None
+        self._last_frame_mono: Optional[float] = None
+        #: monotonic time [s] of the last frame whose counter advanced
+        self.last_advance_mono: Optional[float] = None
+        self._repeats_at_advance = 0
+        self._problem_kind: Optional[str] = STOPPED   # nothing received yet
+        #: monotonic time [s] of the last /foot_contacts publication
+        self.last_publish_mono: Optional[float] = None
         self.published = 0
+        self.freezes = 0
+        self.stops = 0
+        #: (``None`` / ``'stopped'`` / ``'frozen'``, monotonic s) of the last state change
+        self.last_transition: Tuple[Optional[str], Optional[float]] = (STOPPED, None)
         self.pub = self.create_publisher(JointState, FOOT_CONTACTS, SENSOR)
         self.transport = SerialTransport(p['port'], p['baud'], self._on_data,
                                          on_connect=self._on_connect, name=NAME)
@@ -55,47 +73,96 @@ class FootSwitchDriver(Node):
     def _on_connect(self) -> None:
         with self._lock:
             self.parser.reset()
-            self._last_seq = None
 
     def _on_data(self, data: bytes) -> None:
         period_ns = int(1e9 / self.params.values['board_rate'])
         changed = False
+        now = time.monotonic()
         with self._lock:
             frames = self.parser.feed(data)
             for f in frames:
-                if self._last_seq is not None:
-                    self._board_ns += ((f.seq - self._last_seq) % 256 or 1) * period_ns
-                self._last_seq = f.seq
+                if f.repeated:
+                    continue  # no new reading: neither the board clock nor the state moves
+                if f.advance is not None:
+                    self._board_ns += f.advance * period_ns
                 changed |= self.debouncer.update(f.pressed, self._board_ns)
+                self.last_advance_mono = now
+                self._repeats_at_advance = self.parser.repeated_frames
             if frames:
-                self._last_frame_mono = time.monotonic()
+                self._last_frame_mono = now
             state = self.debouncer.state.copy()
         if changed:
-            self._publish(state)
+            self._publish(state, now)
 
-    def _fresh(self) -> bool:
+    def problem(self, now: Optional[float] = None) -> Optional[Tuple[str, str]]:
+        """
+        Why ``/foot_contacts`` is silent: (``'stopped'`` or ``'frozen'``, reason), or None.
+
+        :param now: monotonic time [s]; default now.
+        """
+        now = time.monotonic() if now is None else now
+        p = self.params.values
         last = self._last_frame_mono
-        return last is not None and time.monotonic() - last <= self.params.values['stale_timeout']
+        if last is None:
+            return STOPPED, 'no frames from the foot-switch board yet'
+        if now - last > p['stale_timeout']:
+            return STOPPED, (f'no frames from the foot-switch board for {now - last:.3f} s '
+                             f'(> stale_timeout {p["stale_timeout"]:g} s)')
+        adv = self.last_advance_mono
+        if adv is None or now - adv > p['freeze_timeout']:
+            since = now - (adv if adv is not None else last)
+            repeats = self.parser.repeated_frames - self._repeats_at_advance
+            return FROZEN, (f'foot-switch board frozen: sequence counter stuck at '
+                            f'{self.parser.last_seq} for {since:.3f} s (> freeze_timeout '
+                            f'{p["freeze_timeout"]:g} s, {repeats} repeated frames)')
+        return None
 
     def _periodic(self) -> None:
-        if self._fresh():
+        now = time.monotonic()
+        problem = self.problem(now)
+        kind = problem[0] if problem else None
+        if kind != self._problem_kind:
+            self._transition(kind, problem, now)
+        if problem is None:
             with self._lock:
                 state = self.debouncer.state.copy()
-            self._publish(state)
+            self._publish(state, now)
 
-    def _publish(self, state) -> None:
+    def _transition(self, kind: Optional[str], problem, now: float) -> None:
+        was, self._problem_kind = self._problem_kind, kind
+        self.last_transition = (kind, now)
+        log = self.get_logger()
+        if kind is None:
+            log.info(f'foot-switch board live (was {was}); publishing /foot_contacts')
+        else:
+            if kind == FROZEN:
+                self.freezes += 1
+            else:
+                self.stops += 1
+            log.error(f'{problem[1]}: /foot_contacts stopped')
+        # Report the transition at once, not at the next 1 s diagnostics period.
+        self.diagnostics.publish()
+
+    def _publish(self, state, now: float) -> None:
         self.pub.publish(contacts_to_msg(state, self.get_clock().now().to_msg()))
         self.published += 1
+        self.last_publish_mono = now
 
     def _status(self):
         values = dict(self.transport.status())
         values.update(self.parser.stats())
+        now = time.monotonic()
+        adv = self.last_advance_mono
         values.update({'published': self.published, 'debounced_changes': self.debouncer.changes,
-                       'contacts': ''.join('1' if s else '0' for s in self.debouncer.state)})
+                       'contacts': ''.join('1' if s else '0' for s in self.debouncer.state),
+                       'last_seq': self.parser.last_seq, 'freezes': self.freezes,
+                       'stops': self.stops,
+                       'since_advance_ms': -1.0 if adv is None else (now - adv) * 1e3})
         if not self.transport.connected:
             return ERROR, f'port down: {self.transport.last_error or "connecting"}', values
-        if not self._fresh():
-            return ERROR, 'no frames from the foot-switch board', values
+        problem = self.problem(now)
+        if problem is not None:
+            return ERROR, problem[1], values
         return OK, 'streaming', values
 
     def close(self) -> None:
