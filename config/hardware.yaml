@@ -42,3 +42,4 @@ servo_bus_driver:
     bus_watchdog: 0.1             # s (Dynamixel Bus Watchdog, 20 ms units)
     max_missed_reads: 20
     robot_config: ''              # '' = shipped config/robot.yaml
+    echo: auto                    # half-duplex TX echo: on (TX/RX tied), off (U2D2), auto

@@ -408,3 +408,40 @@ def test_servo_bus_silence_beyond_the_bus_watchdog_latches(servo_graph):
     assert res.success
     _stream(g, robot.nominal_stance, 0.5)
     assert all(sim.torque.values())
+
+
+@pytest.mark.parametrize('adapter_echo', [True, False], ids=['echoing-adapter', 'plain-adapter'])
+def test_servo_feetech_echo_auto_then_overcurrent_latches(ros_context, adapter_echo):
+    sim = ServoBusSimulator(protocol='feetech_sts').start()
+    sim.echo = adapter_echo
+    drv = ServoBusDriver(context=ros_context, parameter_overrides=[
+        Parameter('port', value=sim.path), Parameter('protocol', value='feetech_sts'),
+        Parameter('response_timeout', value=0.01), Parameter('command_timeout', value=0.1)])
+    g = Graph(ros_context, drv)
+    g.sub('/joint_states', JointState, RELIABLE)
+    g.pub = g.node.create_publisher(PolygonStamped, '/foot_positions', RELIABLE)
+    g.start()
+    try:
+        robot = load_robot_config()
+        smap = ServoMap(robot, drv.table)
+        feet = robot.nominal_stance + np.array([0.01, 0.0, 0.02])
+        _stream(g, feet, 0.8)
+        assert sim.goal_writes and all(sim.torque.values())
+        goals = sim.goal_writes[-1][1]
+        assert [goals[i] for i in smap.ids] == list(smap.feet_to_ticks(feet)[0])
+        assert g.wait(lambda: g.msgs['/joint_states']
+                      and len(g.msgs['/joint_states'][-1][1].name) == 12, 2.0)
+        # No echo was taken for an answer or a fault; auto found out which adapter it is.
+        assert drv.counters['hw_errors'] == 0 and drv.supervisor.state == 'active'
+        assert drv.bus.echo.detected is adapter_echo
+        assert (drv.bus.echo.echoes > 100) is adapter_echo
+        # Over-current (status bit 3) on servo 5: torque off everywhere, latched, named.
+        sim.fault(5, 0x08)
+        t_fault = time.monotonic()
+        _stream(g, robot.nominal_stance, 0.5)
+        assert not any(sim.torque.values())
+        assert 'hardware error on id 5 (overcurrent)' in drv.supervisor.reason
+        assert g.wait(lambda: ERROR in g.diag_levels(t_fault), 3.0)
+    finally:
+        g.stop()
+        sim.close()

@@ -1,5 +1,11 @@
-"""Pure tests of the servo bus logic: calibration, torque latch, scheduling, budget."""
+"""
+Servo bus tests: logic, Feetech status bits and the half-duplex echo.
+
+Calibration, torque latch, scheduling and budget are pure; the echo filter is tested pure
+and against the simulated bus on a pty.
+"""
 import dataclasses
+import time
 
 import numpy as np
 import pytest
@@ -145,3 +151,211 @@ def test_bad_driver_params_are_rejected(tmp_path):
     bad.write_text('imu_driver:\n  ros__parameters: {orientation_source: magic}\n')
     with pytest.raises(ValueError, match='orientation_source'):
         params.load_params([bad], 'imu_driver')
+
+
+# --- Feetech status bits -------------------------------------------------------------------
+
+@pytest.mark.parametrize('bit, name', [
+    (0x01, 'voltage'), (0x02, 'angle sensor'), (0x04, 'overheat'), (0x08, 'overcurrent'),
+    (0x20, 'overload')])
+def test_feetech_each_status_bit_is_named_and_a_hardware_fault(bit, name):
+    from trampoline_quadruped.hw import feetech
+    assert feetech.error_names(bit) == [name]
+    assert bit & feetech.ERROR_HARDWARE
+    assert sb.FEETECH_STS.hw_error_mask & bit
+
+
+def test_feetech_undefined_status_bits_are_named_but_no_fault():
+    from trampoline_quadruped.hw import feetech
+    assert feetech.error_names(0x10 | 0x40 | 0x80) == ['bit 4 (0x10)', 'bit 6 (0x40)',
+                                                       'bit 7 (0x80)']
+    assert not (0x10 | 0x40 | 0x80) & feetech.ERROR_HARDWARE
+    assert feetech.error_names(0x28) == ['overcurrent', 'overload']
+    assert feetech.error_names(0) == []
+
+
+# --- echo of a half-duplex adapter (pure) ---------------------------------------------------
+
+def _feetech_exchange():
+    from trampoline_quadruped.hw import feetech
+    req = feetech.read(3, 56, 8)
+    reply = feetech.encode_status(3, 0, bytes(range(8)))
+    return req, reply
+
+
+@pytest.mark.parametrize('mode', ['on', 'auto'])
+def test_echo_filter_removes_the_exact_echo_split_anywhere(mode):
+    from trampoline_quadruped.hw.bus_client import EchoFilter
+    req, reply = _feetech_exchange()
+    stream = req + reply
+    for cut in range(len(stream) + 1):
+        f = EchoFilter(mode)
+        assert f.expect(req, 0.0)
+        out = f.feed(stream[:cut], 0.001) + f.feed(stream[cut:], 0.002)
+        assert out == reply, cut
+        assert f.echoes == 1 and f.echo_missing == 0 and f.detected is True
+
+
+def test_echo_filter_passes_late_answers_before_the_echo_and_finds_later_echoes():
+    from trampoline_quadruped.hw import feetech
+    from trampoline_quadruped.hw.bus_client import EchoFilter
+    req, reply = _feetech_exchange()
+    late = feetech.encode_status(7, 0, b'\x01\x02')
+    sync = feetech.sync_write(42, 2, {1: b'\x00\x08'})
+    f = EchoFilter('on')
+    f.expect(sync, 0.0)
+    f.expect(req, 0.0)
+    # a late answer, then both echoes, then the reply: only the two answers come out
+    assert f.feed(late + sync + req + reply, 0.001) == late + reply
+    # the Sync Write echo got lost on the wire: found the Read echo, counted one missing
+    f.expect(sync, 0.01)
+    f.expect(req, 0.01)
+    assert f.feed(req + reply, 0.011) == reply
+    assert f.echoes == 3 and f.echo_missing == 1
+
+
+def test_echo_filter_off_passes_everything_and_on_counts_missing_echoes():
+    from trampoline_quadruped.hw.bus_client import ECHO_TIMEOUT_S, EchoFilter
+    req, reply = _feetech_exchange()
+    off = EchoFilter('off')
+    assert not off.expect(req, 0.0) and off.feed(req + reply, 0.0) == req + reply
+    on = EchoFilter('on')
+    on.expect(req, 0.0)
+    # No echo comes (wrong setting): the reply still passes; its last byte could start an
+    # echo (0xFF) only by chance, so everything but a possible echo prefix is out at once.
+    out = on.feed(reply, 0.001)
+    assert reply.startswith(out)
+    out += on.expire(ECHO_TIMEOUT_S + 0.01)
+    assert out == reply and on.echo_missing == 1 and on.detected is True
+    with pytest.raises(ValueError, match='echo must be one of'):
+        EchoFilter('maybe')
+
+
+def test_echo_filter_auto_learns_no_echo_then_relearns_after_reset():
+    from trampoline_quadruped.hw.bus_client import ECHO_MISSES_TO_OFF, ECHO_TIMEOUT_S, \
+        EchoFilter
+    req, reply = _feetech_exchange()
+    f = EchoFilter('auto')
+    assert f.detected is None
+    t = 0.0
+    for _ in range(ECHO_MISSES_TO_OFF):
+        assert f.expect(req, t)
+        out = f.feed(reply, t + 0.001)
+        t += ECHO_TIMEOUT_S + 0.01
+        out += f.expire(t)
+        assert out == reply
+    assert f.detected is False and not f.expect(req, t)     # no echo here: stop expecting
+    assert f.feed(req + reply, t) == req + reply            # (as 'off' would)
+    f.reset()                                               # reconnect: maybe echo now
+    assert f.detected is None and f.expect(req, t)
+    assert f.feed(req + reply, t + 0.001) == reply and f.detected is True
+
+
+def test_echo_filter_never_raises_on_random_streams():
+    import random
+    from trampoline_quadruped.hw.bus_client import EchoFilter
+    rng = random.Random(12)
+    req, reply = _feetech_exchange()
+    for mode in ('on', 'auto', 'off'):
+        f = EchoFilter(mode)
+        t = 0.0
+        for _ in range(300):
+            t += rng.random() * 0.03
+            if rng.random() < 0.3:
+                f.expect(req, t)
+            junk = bytes(rng.randrange(256) for _ in range(rng.randrange(20)))
+            pick = rng.choice([junk, req, reply, req[:3], b'\xff\xff'])
+            assert isinstance(f.feed(pick, t), bytes)
+
+
+# --- echo against the simulated bus on a pty ------------------------------------------------
+
+@pytest.fixture(params=[True, False], ids=['echoing-adapter', 'plain-adapter'])
+def sts_bus(request):
+    from trampoline_quadruped.hw.simulators import ServoBusSimulator
+    sim = ServoBusSimulator(protocol='feetech_sts', ids=(1, 2, 3)).start()
+    sim.echo = request.param
+    yield sim
+    sim.close()
+
+
+def _client(sim, echo):
+    from trampoline_quadruped.hw.bus_client import ServoBusClient
+    bus = ServoBusClient(sim.path, 1000000, 'feetech_sts', echo=echo).start()
+    assert bus.wait_connected(3.0)
+    return bus
+
+
+def _exercise(bus):
+    """Read, write and Sync Read as the driver does; what came back (None = no answer)."""
+    t = bus.table
+    read = bus.read(2, t.present_addr, t.present_size, 0.1)
+    write = bus.write(2, t.torque_addr, b'\x00', 0.1)
+    sync = bus.sync_read(t.present_addr, t.present_size, [1, 2, 3], 0.1)
+    return read, write, sync
+
+
+@pytest.mark.parametrize('echo', ['on', 'auto'])
+def test_echo_on_and_auto_read_write_sync_read(sts_bus, echo):
+    from trampoline_quadruped.hw.bus_client import ECHO_TIMEOUT_S
+    bus = _client(sts_bus, echo)
+    try:
+        for k in range(10):
+            if k == 5:
+                time.sleep(2 * ECHO_TIMEOUT_S)     # missing echoes are overdue from here
+            read, write, sync = _exercise(bus)
+            assert read is not None and read[0] == 0 and len(read[1]) == 8
+            assert bus.table.decode_present(read[1]).position == 2048
+            assert write == 0                      # status error byte of a clean servo
+            assert sorted(sync) == [1, 2, 3] and all(p.error == 0 for p in sync.values())
+        assert bus.late_packets == 0
+        if sts_bus.echo:
+            assert sts_bus.echoed_bytes > 0 and bus.echo.echoes >= 15
+            assert bus.echo.detected is True and bus.echo.echo_missing == 0
+        else:
+            assert bus.echo.echoes == 0 and bus.echo.echo_missing >= 3
+            assert bus.echo.detected is (echo == 'on')   # auto found out: no echo
+    finally:
+        bus.close()
+
+
+def test_feetech_echoes_parse_as_statuses_so_off_sees_them(sts_bus):
+    from trampoline_quadruped.hw import feetech
+    # Why the echo must go: instruction and status packets look alike.
+    p = feetech.Parser()
+    (read_echo,) = p.feed(feetech.read(2, 56, 8))
+    (write_echo,) = p.feed(feetech.write(2, 40, b'\x00'))
+    assert (read_echo.servo_id, read_echo.error, len(read_echo.params)) == (2, 0x02, 2)
+    assert write_echo.error == 0x03 and write_echo.error & sb.FEETECH_STS.hw_error_mask
+    assert feetech.error_names(write_echo.error) == ['voltage', 'angle sensor']
+    # On the bus with echo off: each echo reaches the parser as one more "status".
+    bus = _client(sts_bus, 'off')
+    try:
+        _exercise(bus)
+        answers = 1 + 1 + 3                    # read, write, Sync Read of three
+        assert bus.parser.packets == answers + (3 if sts_bus.echo else 0)
+        assert bus.echo.echoes == 0 and bus.echo.detected is False
+    finally:
+        bus.close()
+
+
+@pytest.mark.parametrize('bit, name', [
+    (0x01, 'voltage'), (0x02, 'angle sensor'), (0x04, 'overheat'), (0x08, 'overcurrent'),
+    (0x20, 'overload')])
+def test_each_feetech_error_bit_decoded_from_the_bus(bit, name):
+    from trampoline_quadruped.hw import feetech
+    from trampoline_quadruped.hw.simulators import ServoBusSimulator
+    sim = ServoBusSimulator(protocol='feetech_sts', ids=(1, 2, 3)).start()
+    sim.echo = True
+    bus = _client(sim, 'auto')
+    try:
+        sim.fault(3, bit)
+        t = bus.table
+        got = bus.sync_read(t.present_addr, t.present_size, [1, 2, 3], 0.1)
+        assert sorted(got) == [1, 2, 3]
+        assert got[3].error == bit and got[1].error == got[2].error == 0
+        assert got[3].error & t.hw_error_mask
+        assert feetech.error_names(got[3].error) == [name]
+    finally:
+        bus.close()
+        sim.close()

@@ -21,7 +21,7 @@ from typing import List
 from ..core.legs import JOINT_NAMES
 from ..core.robot import load_robot_config
 from ..hw import servo_bus
-from ..hw.bus_client import ServoBusClient
+from ..hw.bus_client import ECHO_MODES, ServoBusClient
 
 
 def _ids(text: str) -> List[int]:
@@ -38,7 +38,8 @@ def _ids(text: str) -> List[int]:
 
 
 def _open(args) -> ServoBusClient:
-    bus = ServoBusClient(args.port, args.baud, args.protocol, name='trampoline-servo').start()
+    bus = ServoBusClient(args.port, args.baud, args.protocol, name='trampoline-servo',
+                         echo=args.echo).start()
     if not bus.wait_connected(args.open_timeout):
         err = bus.transport.last_error or f'cannot open {args.port}: timeout'
         bus.close()
@@ -204,7 +205,9 @@ def _budget(args) -> int:
 def _simulate(args) -> int:
     from ..hw.simulators import ServoBusSimulator
     sim = ServoBusSimulator(protocol=args.protocol).start()
-    print(f'simulated {args.protocol} bus with ids 1..12 on {sim.path}', flush=True)
+    sim.echo = args.echo_adapter
+    print(f'simulated {args.protocol} bus with ids 1..12 on {sim.path}'
+          + (' (adapter echoes every write)' if sim.echo else ''), flush=True)
     end = time.monotonic() + args.duration
     try:
         while args.duration <= 0 or time.monotonic() < end:
@@ -247,6 +250,9 @@ def register(subparsers) -> None:
     p.add_argument('--port', default='', help='serial port or pyserial URL (a pty path too)')
     p.add_argument('--baud', type=int, default=1000000, help='bus baud rate')
     p.add_argument('--protocol', default='dynamixel2', choices=servo_bus.PROTOCOLS)
+    p.add_argument('--echo', default='auto', choices=ECHO_MODES,
+                   help='half-duplex adapter echo of our writes: removed (on), none (off), '
+                   'detected (auto, default); see docs/hardware.md')
     p.add_argument('--timeout', type=float, default=0.02, help='answer timeout per request [s]')
     p.add_argument('--open-timeout', type=float, default=2.0, help='port open timeout [s]')
     p.add_argument('--robot-config', default='', help='robot.yaml (default: shipped)')
@@ -276,5 +282,7 @@ def register(subparsers) -> None:
     s.add_argument('--host-latency-us', type=float, default=1000.0)
     s.add_argument('--tick-rate', type=float, default=200.0)
     s = sub.add_parser('simulate', help='run a simulated 12-servo bus on a pty')
+    s.add_argument('--echo-adapter', action='store_true',
+                   help='behave like a half-duplex adapter without echo cancellation')
     s.add_argument('--duration', type=float, default=0.0, help='seconds (0 = until Ctrl-C)')
     p.set_defaults(func=_run)

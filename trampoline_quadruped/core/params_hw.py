@@ -76,6 +76,11 @@ SERVO_BUS_DRIVER: Tuple[ParamSpec, ...] = (
               'ERROR on /diagnostics', '', 1, 10000, kind='int'),
     ParamSpec('robot_config', '', 'path of robot.yaml (geometry, servo calibration); empty '
               '= the shipped config/robot.yaml', kind='string'),
+    ParamSpec('echo', 'auto', 'half-duplex adapter echo: on = every byte written comes back '
+              'before the answers (TX/RX tied, no echo cancellation) and is removed; off = '
+              'none (U2D2, auto-direction RS485); auto = remove it while it is seen, stop '
+              'expecting it after 3 writes without one (again after each reconnect)',
+              kind='string', choices=('auto', 'on', 'off')),
 )
 
 TABLES = {

@@ -16,6 +16,168 @@ from .servo_bus import control_table, ControlTable
 from .transport import SerialTransport
 
 
+ECHO_MODES = ('auto', 'on', 'off')
+#: an echo not back this long after its write is missing (well above a 16 ms FTDI latency)
+ECHO_TIMEOUT_S = 0.05
+#: ``auto`` stops expecting an echo after this many missing ones in a row
+ECHO_MISSES_TO_OFF = 3
+#: a held-back tail that may start an echo is released to the parser after this long: the
+#: rest of a split echo follows within one USB frame (1 ms with latency_timer 1), while a
+#: tail that is really the end of an answer (a 0xFF checksum) must not wait for the next
+#: write
+ECHO_HOLD_S = 0.002
+
+
+class EchoFilter:
+    """
+    Remove the echo of our own writes from a half-duplex receive stream (pure: no I/O).
+
+    A half-duplex adapter without echo cancellation (common for Feetech TTL buses: TX and
+    RX tied together) returns every byte the host writes before the servos answer. Feetech
+    instruction and status packets have the same shape, so an echo would parse as a status
+    of the addressed servo (a READ echo as an answer of the wrong size, a WRITE echo as a
+    status with error byte 0x03). Each write is registered with :meth:`expect`; :meth:`feed`
+    finds the exact echo in the stream, drops it and returns every other byte, in order
+    (bytes before the echo are late answers from before the write: on a shared wire the
+    echo follows everything already received). A tail that may be the start of an echo is
+    held back until it completes, fails to match, or ``hold_s`` passes (:meth:`expire`,
+    which the client calls while it waits for answers).
+
+    Modes: ``'off'`` passes everything through; ``'on'`` expects an echo of every write and
+    counts ``echo_missing`` when one is not back within ``timeout_s``; ``'auto'`` expects
+    them until :data:`ECHO_MISSES_TO_OFF` are missing in a row (then, like ``'off'``, until
+    :meth:`reset`, e.g. a reconnect), and one echo found switches it back on.
+    :attr:`detected` is True / False once known, None before.
+
+    :param mode: ``'auto'``, ``'on'`` or ``'off'``.
+    :raises ValueError: on another mode.
+    """
+
+    def __init__(self, mode: str = 'auto', timeout_s: float = ECHO_TIMEOUT_S,
+                 hold_s: float = ECHO_HOLD_S):
+        if mode not in ECHO_MODES:
+            raise ValueError(f'echo must be one of {", ".join(ECHO_MODES)}, got {mode!r}')
+        self.mode = mode
+        self.timeout_s = float(timeout_s)
+        self.hold_s = float(hold_s)
+        self._held_since = 0.0
+        self.released_holds = 0
+        self.echoes = 0
+        self.echo_bytes = 0
+        self.echo_missing = 0
+        self._misses = 0
+        self._pending: collections.deque = collections.deque()  # (bytes, written at [s])
+        self._held = bytearray()
+        self.detected: Optional[bool] = {'on': True, 'off': False}.get(mode)
+
+    @property
+    def expecting(self) -> bool:
+        """Writes are being registered (``on``, or ``auto`` not yet decided for no echo)."""
+        return self.mode == 'on' or (self.mode == 'auto' and self.detected is not False)
+
+    @property
+    def idle(self) -> bool:
+        """No echo pending and no bytes held back."""
+        return not self._pending and not self._held
+
+    def reset(self) -> None:
+        """Forget pending echoes and what ``auto`` learnt (after a reconnect)."""
+        self._pending.clear()
+        self._held.clear()
+        self._misses = 0
+        if self.mode == 'auto':
+            self.detected = None
+
+    def expect(self, data: bytes, t_s: float) -> bool:
+        """Register a write about to go out at ``t_s``; True if its echo will be removed."""
+        if not self.expecting or not data:
+            return False
+        self._pending.append((bytes(data), t_s))
+        return True
+
+    def cancel(self, data: bytes) -> None:
+        """Forget the registered write ``data``: it was not sent after all."""
+        if self._pending and self._pending[-1][0] == bytes(data):
+            self._pending.pop()
+
+    def expire(self, t_s: float) -> bytes:
+        """
+        Drop echoes overdue at ``t_s`` (counted missing); release a tail held too long.
+
+        :returns: held bytes that turned out to be no echo (for the parser).
+        """
+        expired = False
+        while self._pending and t_s - self._pending[0][1] > self.timeout_s:
+            self._pending.popleft()
+            self._missing(1)
+            expired = True
+        if not self._held:
+            return b''
+        if expired:  # (the bytes still held keep their age)
+            held, self._held = self._held, bytearray()
+            return self._match(held)
+        if t_s - self._held_since > self.hold_s:
+            held, self._held = bytes(self._held), bytearray()
+            self.released_holds += 1
+            return held
+        return b''
+
+    def feed(self, data: bytes, t_s: float) -> bytes:
+        """Bytes received at ``t_s`` -> the bytes that are not an echo (possibly none)."""
+        out = bytearray(self.expire(t_s))
+        data = bytes(data)
+        buf, self._held = self._held + data, bytearray()
+        out += self._match(buf)
+        if self._held and len(self._held) <= len(data):
+            self._held_since = t_s   # a new tail (else the old one grew: it keeps its age)
+        return bytes(out)
+
+    def _missing(self, n: int) -> None:
+        self.echo_missing += n
+        self._misses += n
+        if self.mode == 'auto' and self._misses >= ECHO_MISSES_TO_OFF:
+            self.detected = False
+            self._pending.clear()
+
+    def _match(self, buf: bytearray) -> bytes:
+        out = bytearray()
+        while self._pending and buf:
+            # The first pending echo found in the stream; any older one never came back.
+            hit = None
+            for j, (echo, _) in enumerate(self._pending):
+                i = buf.find(echo)
+                if i >= 0:
+                    hit = j, i, echo
+                    break
+            if hit is None:
+                # Keep the longest tail that may be the start of the oldest echo.
+                echo = self._pending[0][0]
+                keep = next((k for k in range(min(len(echo) - 1, len(buf)), 0, -1)
+                             if buf[-k:] == echo[:k]), 0)
+                out += buf[:len(buf) - keep]
+                self._held = bytearray(buf[len(buf) - keep:])
+                return bytes(out)
+            j, i, echo = hit
+            for _ in range(j + 1):
+                self._pending.popleft()
+            out += buf[:i]
+            del buf[:i + len(echo)]
+            self.echoes += 1
+            self.echo_bytes += len(echo)
+            self._misses = 0
+            if j:
+                self.echo_missing += j
+            if self.mode == 'auto':
+                self.detected = True
+        out += buf
+        return bytes(out)
+
+    def stats(self) -> Dict[str, object]:
+        """Mode, detection and counters for diagnostics."""
+        return {'echo': self.mode, 'echo_detected': self.detected, 'echoes': self.echoes,
+                'echo_missing': self.echo_missing}
+
+
 class ServoBusClient:
     """
     One servo bus.
@@ -24,18 +186,24 @@ class ServoBusClient:
     :param baud: bus baud rate.
     :param protocol: ``'dynamixel2'`` or ``'feetech_sts'``.
     :param on_connect: called after each (re)open of the port.
+    :param echo: ``'auto'``, ``'on'`` or ``'off'``: remove the echo of our own writes that
+        a half-duplex adapter without echo cancellation returns (:class:`EchoFilter`).
+    :raises ValueError: on an unknown protocol or echo mode.
     """
 
     def __init__(self, port: str, baud: int, protocol: str = 'dynamixel2',
-                 on_connect=None, name: str = 'servo_bus'):
+                 on_connect=None, name: str = 'servo_bus', echo: str = 'auto'):
         self.table: ControlTable = control_table(protocol)
         self.codec = self.table.codec
         self.parser = self.codec.Parser()
+        self.echo = EchoFilter(echo)
+        self._rx_lock = threading.Lock()   # echo filter + parser: reader and bus threads
         self._cv = threading.Condition()
         self._rx: collections.deque = collections.deque(maxlen=256)
         self.late_packets = 0
-        self.transport = SerialTransport(port, baud, self._on_data, on_connect=on_connect,
-                                         name=name)
+        self._user_on_connect = on_connect
+        self.transport = SerialTransport(port, baud, self._on_data,
+                                         on_connect=self._on_connect, name=name)
 
     def start(self) -> 'ServoBusClient':
         self.transport.start()
@@ -47,17 +215,52 @@ class ServoBusClient:
     def wait_connected(self, timeout_s: float) -> bool:
         return self.transport.wait_connected(timeout_s)
 
+    def _on_connect(self) -> None:
+        with self._rx_lock:
+            self.echo.reset()   # maybe another adapter: auto finds out again
+        if self._user_on_connect is not None:
+            self._user_on_connect()
+
     def _on_data(self, data: bytes) -> None:
-        pkts = [p for p in self.parser.feed(data) if p.is_status]
+        with self._rx_lock:
+            data = self.echo.feed(data, time.monotonic())
+            pkts = [p for p in self.parser.feed(data) if p.is_status] if data else []
+        self._deliver(pkts)
+
+    def _deliver(self, pkts) -> None:
         if pkts:
             with self._cv:
                 self._rx.extend(pkts)
                 self._cv.notify_all()
 
+    def _expire_echo(self) -> None:
+        """Bytes held back as a possible echo start that are data after all: parse them."""
+        if self.echo.idle:
+            return
+        with self._rx_lock:
+            data = self.echo.expire(time.monotonic())
+            pkts = [p for p in self.parser.feed(data) if p.is_status] if data else []
+        self._deliver(pkts)
+
     def _drain(self) -> None:
+        self._expire_echo()
         with self._cv:
             self.late_packets += len(self._rx)
             self._rx.clear()
+
+    def send(self, data: bytes) -> bool:
+        """
+        Write raw bytes (one or more packets) with their echo registered; False if down.
+
+        Every write goes through here, so :attr:`echo` knows what to remove.
+        """
+        with self._rx_lock:
+            registered = self.echo.expect(data, time.monotonic())
+        ok = self.transport.write(data)
+        if not ok and registered:
+            with self._rx_lock:
+                self.echo.cancel(data)
+        return ok
 
     def transact(self, request: bytes, expect_ids: Sequence[int], timeout_s: float
                  ) -> Dict[int, object]:
@@ -67,13 +270,13 @@ class ServoBusClient:
         :returns: id -> packet for the ids that answered before ``timeout_s``.
         """
         self._drain()
-        if not self.transport.write(request):
+        if not self.send(request):
             return {}
         want = set(expect_ids)
         got: Dict[int, object] = {}
         deadline = time.monotonic() + timeout_s
-        with self._cv:
-            while want - set(got):
+        while want - set(got):
+            with self._cv:
                 while self._rx:
                     p = self._rx.popleft()
                     if p.servo_id in want:
@@ -83,7 +286,9 @@ class ServoBusClient:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     break
-                self._cv.wait(left)
+                # Wake now and then while bytes are held back as a possible echo start.
+                self._cv.wait(left if self.echo.idle else min(left, self.echo.hold_s))
+            self._expire_echo()
         return got
 
     # -- instructions ---------------------------------------------------------------------
@@ -109,7 +314,7 @@ class ServoBusClient:
 
     def sync_write(self, address: int, size: int, data: Mapping[int, bytes]) -> bool:
         """Sync Write (no answer); False if the port is down."""
-        return self.transport.write(self.codec.sync_write(address, size, data))
+        return self.send(self.codec.sync_write(address, size, data))
 
     def sync_read(self, address: int, size: int, ids: Sequence[int], timeout_s: float
                   ) -> Dict[int, object]:

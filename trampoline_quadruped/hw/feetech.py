@@ -28,8 +28,38 @@ WRITE = 0x03
 SYNC_READ = 0x82
 SYNC_WRITE = 0x83
 
-#: Status error bits (voltage, angle, overheat, range, checksum, overload, instruction).
-ERROR_HARDWARE = 0x01 | 0x04 | 0x20  # voltage, overheat, overload
+#: Status (error) byte bits of STS/SMS servos: the Feetech magnetic-encoder STS memory
+#: table, "servo status" (BIT0 voltage, BIT1 magnetic encoder, BIT2 temperature, BIT3
+#: current, BIT5 load; BIT4, BIT6, BIT7 unused) and the SCServo / FTServo SDK
+#: (``scservo_sdk/protocol_packet_handler.py``: ``ERRBIT_VOLTAGE = 1``, ``ERRBIT_ANGLE =
+#: 2``, ``ERRBIT_OVERHEAT = 4``, ``ERRBIT_OVERELE = 8``, ``ERRBIT_OVERLOAD = 32``). Not the
+#: Dynamixel 1.0 meanings (0x08 range, 0x10 checksum, 0x40 instruction) this byte resembles.
+ERRBIT_VOLTAGE = 0x01       # input voltage outside its limits (EEPROM 14/15)
+ERRBIT_ANGLE = 0x02         # magnetic encoder (angle sensor) fault
+ERRBIT_OVERHEAT = 0x04      # temperature above its limit (EEPROM 13)
+ERRBIT_OVERCURRENT = 0x08   # the SDK's ERRBIT_OVERELE: current above the protection limit
+ERRBIT_OVERLOAD = 0x20      # load above the protection torque for the protection time
+ERROR_BITS = {ERRBIT_VOLTAGE: 'voltage', ERRBIT_ANGLE: 'angle sensor',
+              ERRBIT_OVERHEAT: 'overheat', ERRBIT_OVERCURRENT: 'overcurrent',
+              ERRBIT_OVERLOAD: 'overload'}
+#: every defined bit is a fault the servo protects itself against: the driver latches on any
+ERROR_HARDWARE = ERRBIT_VOLTAGE | ERRBIT_ANGLE | ERRBIT_OVERHEAT | ERRBIT_OVERCURRENT \
+    | ERRBIT_OVERLOAD
+
+
+def error_names(error: int) -> List[str]:
+    """
+    Names of the bits set in a status byte, in bit order.
+
+    Undefined bits (0x10, 0x40, 0x80) come out as ``'bit 4 (0x10)'`` and so on; the SDK
+    drops a status with bit 7 set as corrupt, so such a byte deserves suspicion.
+    """
+    out = []
+    for bit in range(8):
+        mask = 1 << bit
+        if error & mask:
+            out.append(ERROR_BITS.get(mask, f'bit {bit} (0x{mask:02x})'))
+    return out
 
 
 def checksum(body: bytes) -> int:

@@ -272,7 +272,9 @@ class ServoBusSimulator(PtyDevice):
     :param protocol: ``'dynamixel2'`` or ``'feetech_sts'``.
     :param max_speed_ticks: position slew limit in ticks/s while torque is on.
     Records :attr:`goal_writes` (monotonic ns, {id: goal ticks}) of every Sync Write of
-    goal positions, :attr:`sync_reads`, :attr:`torque` {id: bool}.
+    goal positions, :attr:`sync_reads`, :attr:`torque` {id: bool}. :attr:`echo` True makes
+    it a half-duplex adapter without echo cancellation: every byte the host writes comes
+    back on RX, before the servos' answers.
     """
 
     def __init__(self, ids: Sequence[int] = tuple(range(1, 13)), protocol: str = 'dynamixel2',
@@ -290,6 +292,8 @@ class ServoBusSimulator(PtyDevice):
         self.instructions = 0
         self.mute: set = set()  # ids that do not answer
         self.hw_error: Dict[int, int] = {}
+        self.echo = False
+        self.echoed_bytes = 0
         self.on_goal: Optional[Callable[[int, Dict[int, int]], None]] = None
         self._last_t = None
         self._lk = threading.RLock()
@@ -346,7 +350,10 @@ class ServoBusSimulator(PtyDevice):
             return
         err = 0
         if sid in self.hw_error:
-            err = self.table.hw_error_mask
+            # Dynamixel: the alert bit (the code is in Hardware Error Status); Feetech STS:
+            # the fault bits themselves are the status byte.
+            err = self.hw_error[sid] if self.table.name == 'feetech_sts' \
+                else self.table.hw_error_mask
         self.write(self.codec.encode_status(sid, err, params))
 
     def _write_regs(self, sid: int, addr: int, data: bytes) -> None:
@@ -360,6 +367,9 @@ class ServoBusSimulator(PtyDevice):
             self.regs[data[0]] = self.regs.pop(sid)
 
     def on_rx(self, data: bytes) -> None:
+        if self.echo:  # TX and RX on one wire: the host hears itself first
+            self.write(data)
+            self.echoed_bytes += len(data)
         for p in self.parser.feed(data):
             with self._lk:
                 self._handle(p)
@@ -415,7 +425,13 @@ class ServoBusSimulator(PtyDevice):
             pass  # a malformed instruction: a real servo ignores it too
 
     def fault(self, sid: int, code: int = 0x04) -> None:
-        """Inject a hardware error (e.g. overheating): torque off, alert bit in statuses."""
+        """
+        Inject a hardware error: torque off, reported in every status of ``sid``.
+
+        :param code: Dynamixel Hardware Error Status bits (0x04 overheating; statuses carry
+            the alert bit), or the Feetech STS status bits (0x04 overheat, 0x08
+            overcurrent, ...; sent as the status byte).
+        """
         with self._lk:
             self.hw_error[sid] = code
             self.regs[sid][self.table.torque_addr] = 0

@@ -63,6 +63,7 @@ class ServoBusDriver(Node):
                          'sync_reads': 0, 'missing_answers': 0, 'hw_errors': 0,
                          'overruns': 0, 'ticks': 0, 'reboots': 0, 'bus_stalls': 0}
         self.last_reject = ''
+        self.last_hw_error = ''
         n = len(self.map.ids)
         self.present = np.full(n, np.nan)
         self.velocity = np.zeros(n)
@@ -78,7 +79,7 @@ class ServoBusDriver(Node):
         self.create_service(Trigger, '~/enable', self._on_enable)
         self.create_service(Trigger, '~/estop', self._on_estop)
         self.bus = ServoBusClient(p['port'], p['baud'], protocol, on_connect=self._on_connect,
-                                  name=NAME)
+                                  name=NAME, echo=p['echo'])
         self.diagnostics = Diagnostics(self, 'servo bus', self._status, hardware_id=p['port'])
         self._stop = threading.Event()
         self.bus.start()
@@ -216,7 +217,7 @@ class ServoBusDriver(Node):
         self.counters['ticks'] += 1
         t = self.table
         for sid in sorted(reboot):
-            self.bus.transport.write(t.codec.reboot(sid))
+            self.bus.send(t.codec.reboot(sid))
             self.counters['reboots'] += 1
         if self._need_setup:
             return                              # servos rebooting: leave the bus alone
@@ -253,7 +254,7 @@ class ServoBusDriver(Node):
         if len(self.rtt_ms) > 1000:
             del self.rtt_ms[:500]
         self.counters['sync_reads'] += 1
-        faulted = []
+        faulted, fault_text = [], []
         for sid in ids:
             i = self._idx[sid]
             pkt = got.get(sid)
@@ -264,6 +265,7 @@ class ServoBusDriver(Node):
             self.missed[i] = 0
             if pkt.error & t.hw_error_mask:
                 faulted.append(sid)
+                fault_text.append(f'{sid} ({self._error_text(pkt.error)})')
             try:
                 s = t.decode_present(pkt.params)
             except ValueError:
@@ -275,14 +277,21 @@ class ServoBusDriver(Node):
             self.voltage[i] = s.voltage
         if faulted:
             self.counters['hw_errors'] += 1
+            self.last_hw_error = ', '.join(fault_text)
             with self._lock:
                 # An answer read while ~/enable was rebooting and re-arming is from before
                 # the reboot: the fault counts again once the bus is set up.
                 if not self._need_setup:
                     self._faulted.update(faulted)
-                    self.supervisor.latch('hardware error on id '
-                                          + ', '.join(map(str, faulted)))
+                    self.supervisor.latch('hardware error on id ' + ', '.join(fault_text))
         self._publish_joint_states()
+
+    def _error_text(self, error: int) -> str:
+        """Put a status error byte in words (Feetech: its bits; Dynamixel: the alert bit)."""
+        names = getattr(self.table.codec, 'error_names', None)
+        if names is not None:
+            return ', '.join(names(error))
+        return f'hardware alert, status 0x{error:02x}'
 
     def _publish_joint_states(self) -> None:
         if np.all(np.isnan(self.present)):
@@ -305,9 +314,12 @@ class ServoBusDriver(Node):
             state, reason = self.supervisor.state, self.supervisor.reason
             values = dict(self.counters)
             values['last_reject'] = self.last_reject
+            values['last_hw_error'] = self.last_hw_error
         values.update({'torque': state, 'latch_reason': reason})
         values.update({f'bus_{k}': v for k, v in self.bus.transport.status().items()})
         values.update({f'parser_{k}': v for k, v in self.bus.parser.stats().items()})
+        values.update(self.bus.echo.stats())
+
         values['budget_ms'] = self.budget['t_total_ms']
         if self.rtt_ms:
             values['sync_read_ms_p50'] = float(np.percentile(self.rtt_ms, 50))
