@@ -45,11 +45,14 @@ class EchoFilter:
 
     Modes: ``'off'`` passes everything through; ``'on'`` expects an echo of every write and
     counts ``echo_missing`` when one is not back within ``timeout_s``; ``'auto'`` expects
-    them until :data:`ECHO_MISSES_TO_OFF` are missing in a row (then, like ``'off'``, until
-    :meth:`reset`, e.g. a reconnect), and one echo found switches it back on.
-    :attr:`detected` is True / False once known, None before.
+    them too, until :data:`ECHO_MISSES_TO_OFF` are missing in a row with none found in
+    between; then it acts like ``'off'`` until :meth:`reset` (a reconnect: maybe another
+    adapter). :attr:`detected`: True once an echo was found, False after those misses, None
+    before.
 
     :param mode: ``'auto'``, ``'on'`` or ``'off'``.
+    :param timeout_s: an echo not back this long after its write is missing [s].
+    :param hold_s: longest wait for the rest of an echo whose start arrived [s].
     :raises ValueError: on another mode.
     """
 
@@ -196,7 +199,9 @@ class ServoBusClient:
         self.table: ControlTable = control_table(protocol)
         self.codec = self.table.codec
         self.parser = self.codec.Parser()
-        self.echo = EchoFilter(echo)
+        # Slow buses need longer: a 256-byte packet takes 44 ms at 57600 bit/s.
+        packet_s = 256 * 10.0 / baud if baud > 0 else 0.0
+        self.echo = EchoFilter(echo, ECHO_TIMEOUT_S + packet_s, ECHO_HOLD_S + packet_s)
         self._rx_lock = threading.Lock()   # echo filter + parser: reader and bus threads
         self._cv = threading.Condition()
         self._rx: collections.deque = collections.deque(maxlen=256)
