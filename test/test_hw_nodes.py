@@ -195,9 +195,11 @@ def _diag_messages(g, since):
             if t >= since and m.status and m.status[0].name.startswith(name)]
 
 
-def test_foot_switch_frozen_board_and_stopped_stream_stop_contacts_then_recover(ros_context):
+@pytest.mark.parametrize('ring', [1, 4], ids=['same-frame', 'ring-of-4'])
+def test_foot_switch_frozen_or_stopped_board_stops_contacts_then_recovers(ros_context, ring):
     freeze_timeout = 0.1
     sim = FootSwitchSimulator(1000.0).start()
+    sim.freeze_ring = ring
     drv = FootSwitchDriver(context=ros_context, parameter_overrides=[
         Parameter('port', value=sim.path), Parameter('debounce', value=0.005),
         Parameter('freeze_timeout', value=freeze_timeout)])
@@ -208,14 +210,14 @@ def test_foot_switch_frozen_board_and_stopped_stream_stop_contacts_then_recover(
         sim.pressed[:] = [True, False, False, True]
         assert g.wait(lambda: g.msgs['/foot_contacts']
                       and _contacts(g)[-1][1] == [1.0, 0.0, 0.0, 1.0], 4.0)
-        # Frozen board: the same frame (counter and switches) again and again, while the
-        # feet really lift. Before, the driver took it for a still robot.
+        # Frozen board: the same frame (or the last 4 in a loop), counter and switches,
+        # while the feet really lift. Before, the driver took it for a still robot.
         repeats_before = drv.parser.repeated_frames
         t_freeze = time.monotonic()
         sim.frozen = True
         sim.pressed[:] = False
         assert g.wait(lambda: drv.last_transition[0] == 'frozen', 3.0)
-        assert g.wait(lambda: any(lvl == ERROR and 'frozen' in text and 'stuck at' in text
+        assert g.wait(lambda: any(lvl == ERROR and 'frozen' in text and 'not past' in text
                                   for lvl, text in _diag_messages(g, t_freeze)), 3.0)
         detected = drv.last_transition[1] - drv.last_advance_mono
         # Never a publication more than freeze_timeout after the last advancing frame.

@@ -260,8 +260,11 @@ def test_foot_switch_counter_advance_repeats_and_jumps():
 @pytest.mark.parametrize('seqs, advances, lost', [
     ([254, 255, 0, 1], [None, 1, 1, 1], 0),        # wraps without a gap
     ([255, 2], [None, 3], 2),                      # 0 and 1 lost across the wrap
-    ([0, 255], [None, 255], 254),                  # backwards = a long gap, mod 256
+    ([0, 240], [None, 240], 239),                  # the longest jump that is a jump
+    ([0, 241], [None, 0], 0),                      # 15 behind: a replay, not 240 lost
     ([200, 200], [None, 0], 0),                    # repeat at any value
+    ([1, 2, 3, 1, 2, 3, 1, 4], [None, 1, 1, 0, 0, 0, 0, 1], 0),  # a ring of 3 replayed
+    ([254, 255, 0, 254, 255, 0, 1], [None, 1, 1, 0, 0, 0, 1], 0),  # ... across the wrap
 ])
 def test_foot_switch_counter_wraparound(seqs, advances, lost):
     p = fsp.Parser()

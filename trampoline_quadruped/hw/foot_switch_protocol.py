@@ -6,8 +6,10 @@ Frame, 5 bytes, streamed by the board at a fixed rate (reference firmware: 1 kHz
     0xA5 0x5A | SEQ | SWITCHES | CRC8
 
 - ``SEQ``: 0..255, +1 per frame slot (wraps 255 -> 0); never repeated by a working board.
-  A gap counts lost frames; the same SEQ again is a repeated frame (a frozen board or
-  bridge resending its last buffer), which :class:`Parser` flags and the driver drops.
+  A gap counts lost frames; the same SEQ again, or one of the :data:`REPLAY_WINDOW` values
+  before it, is a repeated frame (a frozen board or bridge resending its last frame, or
+  cycling through the last few of a transmit ring), which :class:`Parser` flags and the
+  driver drops.
 - ``SWITCHES``: bit 0 LF, bit 1 RF, bit 2 LH, bit 3 RH; 1 = pressed (contact); bits 4..7
   are zero (a frame with any of them set is rejected as corrupt).
 - ``CRC8``: CRC-8 (polynomial 0x07, init 0x00, no reflection, no final xor:
@@ -26,6 +28,9 @@ from .stream import StreamParser
 HEADER = b'\xa5\x5a'
 FRAME_LEN = 5
 N_SWITCHES = 4
+#: a counter up to this many steps behind the newest one is a replayed frame, not a jump
+#: of 256 - n frames (241..255 frames lost in a row would be misread: 241 ms at 1 kHz)
+REPLAY_WINDOW = 15
 
 
 def _table() -> bytes:
@@ -69,11 +74,12 @@ class SwitchFrame:
     """
     A decoded frame: ``seq``, the raw switch ``bits`` and ``pressed`` bool (4,) in leg order.
 
-    ``advance`` is how far the counter moved since the previous frame the parser accepted,
-    modulo 256: 1 normally, ``1 + lost`` after lost frames, 0 for a repeated counter, None
-    for the first frame after a (re)start. (A gap of a multiple of 256 frames reads as a
-    repeat or as no gap: at 1 kHz that is 256 ms of silence, which the driver reports as a
-    stopped stream anyway.)
+    ``advance`` is how far the counter moved since the newest counter the parser has seen,
+    modulo 256: 1 normally, ``1 + lost`` after lost frames, 0 for a repeated or replayed
+    counter (the same value, or up to :data:`REPLAY_WINDOW` behind), None for the first
+    frame after a (re)start. (A gap of a multiple of 256 frames reads as a repeat or as no
+    gap: at 1 kHz that is 256 ms without frames, which the driver reports as a stopped
+    stream anyway.)
     """
 
     seq: int
@@ -96,8 +102,9 @@ class Parser(StreamParser):
 
     Counters: ``frames`` (valid frames, repeats included), ``bad_crc`` (CRC failures and
     reserved bits set), ``lost_frames`` (frames missing in sequence gaps), ``seq_jumps``
-    (gaps), ``repeated_frames`` (same counter as the previous frame), ``resyncs``,
-    ``dropped_bytes``. :attr:`last_seq` is the counter of the last valid frame.
+    (gaps), ``repeated_frames`` (a counter that did not advance: the same as the newest
+    one, or replayed from just before it), ``resyncs``, ``dropped_bytes``.
+    :attr:`last_seq` is the newest counter seen.
     """
 
     COUNTERS = ('frames', 'bad_crc', 'lost_frames', 'seq_jumps', 'repeated_frames')
@@ -138,12 +145,14 @@ class Parser(StreamParser):
             advance = None
             if self._last_seq is not None:
                 advance = (seq - self._last_seq) % 256
-                if advance == 0:
+                if advance == 0 or advance >= 256 - REPLAY_WINDOW:
+                    advance = 0          # repeated or replayed: the newest counter stays
                     self.repeated_frames += 1
                 elif advance > 1:
                     self.seq_jumps += 1
                     self.lost_frames += advance - 1
-            self._last_seq = seq
+            if advance != 0:
+                self._last_seq = seq
             self.frames += 1
             out.append(SwitchFrame(seq, bits, advance))
 

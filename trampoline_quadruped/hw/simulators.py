@@ -212,10 +212,11 @@ class FootSwitchSimulator(PtyDevice):
     The foot-switch board: one 5-byte frame per tick at ``rate_hz``.
 
     :attr:`pressed` bool (4,) is the true switch state; :meth:`bounce` makes a switch
-    chatter for a while before settling. Faults: :attr:`frozen` (a stuck board: the last
-    frame is sent again every tick, counter and switches unchanged), :attr:`silent` (no
-    frames, port still open), :meth:`lose` (skip frames: a counter jump), and
-    :attr:`corrupt_every` (a bad CRC every N frames).
+    chatter for a while before settling. Faults: :attr:`frozen` (a stuck board: its last
+    good frame is sent again every tick, counter and switches unchanged; with
+    :attr:`freeze_ring` = n > 1 it cycles through its last n frames, like a DMA ring),
+    :attr:`silent` (no frames, port still open), :meth:`lose` (skip frames: a counter
+    jump), and :attr:`corrupt_every` (a bad CRC every N frames).
     """
 
     def __init__(self, rate_hz: float = 1000.0, name: str = 'feet'):
@@ -225,9 +226,11 @@ class FootSwitchSimulator(PtyDevice):
         self._bounce: Dict[int, float] = {}
         self.corrupt_every = 0
         self.frozen = False
+        self.freeze_ring = 1
         self.silent = False
         self._skip = 0
-        self._last_frame: Optional[bytes] = None
+        self._recent: List[bytes] = []   # the last good frames, oldest first
+        self._replay = 0
         self.frames_sent = 0
 
     def bounce(self, leg: int, duration_s: float) -> None:
@@ -241,10 +244,13 @@ class FootSwitchSimulator(PtyDevice):
     def on_tick(self, t: float) -> None:
         if self.silent:
             return
-        if self.frozen and self._last_frame is not None:
-            self.write(self._last_frame)
+        if self.frozen and self._recent:
+            ring = self._recent[-max(1, min(self.freeze_ring, len(self._recent))):]
+            self.write(ring[self._replay % len(ring)])
+            self._replay += 1
             self.frames_sent += 1
             return
+        self._replay = 0
         raw = self.pressed.copy()
         for leg, until in list(self._bounce.items()):
             if t < until:
@@ -259,7 +265,7 @@ class FootSwitchSimulator(PtyDevice):
         if self.corrupt_every and seq % self.corrupt_every == 0:
             frame = frame[:-1] + bytes([frame[-1] ^ 0xFF])
         else:
-            self._last_frame = frame
+            self._recent = self._recent[-15:] + [frame]
         self.write(frame)
         self.frames_sent += 1
 

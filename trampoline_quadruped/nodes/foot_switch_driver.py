@@ -28,9 +28,10 @@ class FootSwitchDriver(Node):
     batching does not shorten the debounce. A debounced change is published at once from
     the reader thread; a steady-clock timer republishes the state at ``publish_rate``
     while the board is live. Live means: a frame within ``stale_timeout`` and a frame whose
-    sequence counter advanced within ``freeze_timeout``. A frame with the same counter as
-    the previous one carries no new reading: it is counted (``repeated_frames``) and
-    dropped, so a frozen board that resends one frame is told from a still robot. While
+    sequence counter advanced within ``freeze_timeout``. A frame whose counter did not
+    advance (the same again, or replayed from just before) carries no new reading: it is
+    counted (``repeated_frames``) and dropped, so a frozen board that resends its last
+    frame, or cycles through its last few, is told from a still robot. While
     not live nothing is published (the mux's contacts timeout fires), ``/diagnostics``
     is ERROR with the reason (sent at once on the transition), and the next advancing frame
     recovers.
@@ -112,7 +113,7 @@ class FootSwitchDriver(Node):
         if adv is None or now - adv > p['freeze_timeout']:
             since = now - (adv if adv is not None else last)
             repeats = self.parser.repeated_frames - self._repeats_at_advance
-            return FROZEN, (f'foot-switch board frozen: sequence counter stuck at '
+            return FROZEN, (f'foot-switch board frozen: sequence counter not past '
                             f'{self.parser.last_seq} for {since:.3f} s (> freeze_timeout '
                             f'{p["freeze_timeout"]:g} s, {repeats} repeated frames)')
         return None
