@@ -93,7 +93,8 @@ class FootSwitchDriver(Node):
                 self._last_frame_mono = now
             state = self.debouncer.state.copy()
         if changed:
-            self._publish(state, now)
+            self.last_publish_mono = now
+            self._publish(state)
 
     def problem(self, now: Optional[float] = None) -> Optional[Tuple[str, str]]:
         """
@@ -127,27 +128,12 @@ class FootSwitchDriver(Node):
         if problem is None:
             with self._lock:
                 state = self.debouncer.state.copy()
-            self._publish(state, now)
+            self.last_publish_mono = now
+            self._publish(state)
 
-    def _transition(self, kind: Optional[str], problem, now: float) -> None:
-        was, self._problem_kind = self._problem_kind, kind
-        self.last_transition = (kind, now)
-        log = self.get_logger()
-        if kind is None:
-            log.info(f'foot-switch board live (was {was}); publishing /foot_contacts')
-        else:
-            if kind == FROZEN:
-                self.freezes += 1
-            else:
-                self.stops += 1
-            log.error(f'{problem[1]}: /foot_contacts stopped')
-        # Report the transition at once, not at the next 1 s diagnostics period.
-        self.diagnostics.publish()
-
-    def _publish(self, state, now: float) -> None:
+    def _publish(self, state) -> None:
         self.pub.publish(contacts_to_msg(state, self.get_clock().now().to_msg()))
         self.published += 1
-        self.last_publish_mono = now
 
     def _status(self):
         values = dict(self.transport.status())
@@ -165,6 +151,21 @@ class FootSwitchDriver(Node):
         if problem is not None:
             return ERROR, problem[1], values
         return OK, 'streaming', values
+
+    def _transition(self, kind: Optional[str], problem, now: float) -> None:
+        was, self._problem_kind = self._problem_kind, kind
+        self.last_transition = (kind, now)
+        log = self.get_logger()
+        if kind is None:
+            log.info(f'foot-switch board live (was {was}); publishing /foot_contacts')
+        else:
+            if kind == FROZEN:
+                self.freezes += 1
+            else:
+                self.stops += 1
+            log.error(f'{problem[1]}: /foot_contacts stopped')
+        # Report the transition at once, not at the next 1 s diagnostics period.
+        self.diagnostics.publish()
 
     def close(self) -> None:
         """Stop the reader thread and close the port."""
