@@ -221,29 +221,48 @@ def test_echo_filter_off_passes_everything_and_on_counts_missing_echoes():
     assert not off.expect(req, 0.0) and off.feed(req + reply, 0.0) == req + reply
     on = EchoFilter('on')
     on.expect(req, 0.0)
-    # No echo comes (wrong setting): the reply still passes; its last byte could start an
-    # echo (0xFF) only by chance, so everything but a possible echo prefix is out at once.
+    # No echo comes (wrong setting): the reply still passes, all but a tail that could
+    # start an echo, which the client gives up while it waits for answers.
     out = on.feed(reply, 0.001)
     assert reply.startswith(out)
-    out += on.expire(ECHO_TIMEOUT_S + 0.01)
-    assert out == reply and on.echo_missing == 1 and on.detected is True
+    out += on.release(0.002 + on.hold_s)
+    assert out == reply and on.echo_missing == 0
+    assert on.feed(b'', ECHO_TIMEOUT_S + 0.01) == b''   # judged when bytes arrive
+    assert on.echo_missing == 1 and on.detected is True
     with pytest.raises(ValueError, match='echo must be one of'):
         EchoFilter('maybe')
 
 
-def test_echo_filter_auto_learns_no_echo_then_relearns_after_reset():
+def test_echo_filter_late_reader_finds_the_echo_in_its_buffer():
+    from trampoline_quadruped.hw.bus_client import ECHO_TIMEOUT_S, EchoFilter
+    req, reply = _feetech_exchange()
+    for mode in ('on', 'auto'):
+        f = EchoFilter(mode)
+        f.expect(req, 0.0)
+        # The reader thread was held up (GIL, GC) far beyond the echo timeout: the echo
+        # is in the buffer it reads now, so it is removed, not counted missing.
+        assert f.feed(req + reply, 10 * ECHO_TIMEOUT_S) == reply
+        assert f.echoes == 1 and f.echo_missing == 0 and f.detected is True
+
+
+def test_echo_filter_auto_learns_no_echo_only_from_answers_without_echo():
     from trampoline_quadruped.hw.bus_client import ECHO_MISSES_TO_OFF, ECHO_TIMEOUT_S, \
         EchoFilter
     req, reply = _feetech_exchange()
+    step = ECHO_TIMEOUT_S + 0.01
+    silent = EchoFilter('auto')
+    for k in range(2 * ECHO_MISSES_TO_OFF):     # writes into silence: no evidence
+        silent.expect(req, k * step)
+        silent.feed(b'', k * step + 0.001)
+    assert silent.echo_missing >= ECHO_MISSES_TO_OFF and silent.detected is None
     f = EchoFilter('auto')
-    assert f.detected is None
     t = 0.0
-    for _ in range(ECHO_MISSES_TO_OFF):
+    for _ in range(ECHO_MISSES_TO_OFF + 1):     # answers, never an echo
         assert f.expect(req, t)
         out = f.feed(reply, t + 0.001)
-        t += ECHO_TIMEOUT_S + 0.01
-        out += f.expire(t)
+        out += f.release(t + 0.002 + f.hold_s)
         assert out == reply
+        t += step
     assert f.detected is False and not f.expect(req, t)     # no echo here: stop expecting
     assert f.feed(req + reply, t) == req + reply            # (as 'off' would)
     f.reset()                                               # reconnect: maybe echo now
@@ -266,6 +285,7 @@ def test_echo_filter_never_raises_on_random_streams():
             junk = bytes(rng.randrange(256) for _ in range(rng.randrange(20)))
             pick = rng.choice([junk, req, reply, req[:3], b'\xff\xff'])
             assert isinstance(f.feed(pick, t), bytes)
+            assert isinstance(f.release(t), bytes)
 
 
 # --- echo against the simulated bus on a pty ------------------------------------------------

@@ -78,8 +78,8 @@ SERVO_BUS_DRIVER: Tuple[ParamSpec, ...] = (
               '= the shipped config/robot.yaml', kind='string'),
     ParamSpec('echo', 'auto', 'half-duplex adapter echo: on = every byte written comes back '
               'before the answers (TX/RX tied, no echo cancellation) and is removed; off = '
-              'none (U2D2, auto-direction RS485); auto = remove it while it is seen, stop '
-              'expecting it after 3 writes without one (again after each reconnect)',
+              'none (U2D2, auto-direction RS485); auto = expect and remove it, stop expecting it '
+              'after 3 writes in a row answered without one (decided again on reconnect)',
               kind='string', choices=('auto', 'on', 'off')),
 )
 

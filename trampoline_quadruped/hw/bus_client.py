@@ -21,11 +21,13 @@ ECHO_MODES = ('auto', 'on', 'off')
 ECHO_TIMEOUT_S = 0.05
 #: ``auto`` stops expecting an echo after this many missing ones in a row
 ECHO_MISSES_TO_OFF = 3
-#: a held-back tail that may start an echo is released to the parser after this long: the
-#: rest of a split echo follows within one USB frame (1 ms with latency_timer 1), while a
-#: tail that is really the end of an answer (a 0xFF checksum) must not wait for the next
-#: write
+#: a held-back tail that may start an echo goes to the parser once it is this old while a
+#: transaction waits for answers: the rest of a split echo follows within a USB frame or
+#: two, while a tail that is really the end of an answer (a 0xFF checksum) must not wait
+#: for the next write
 ECHO_HOLD_S = 0.002
+#: writes whose echo is awaited at most (older ones are dropped as missing)
+ECHO_MAX_PENDING = 64
 
 
 class EchoFilter:
@@ -40,19 +42,21 @@ class EchoFilter:
     finds the exact echo in the stream, drops it and returns every other byte, in order
     (bytes before the echo are late answers from before the write: on a shared wire the
     echo follows everything already received). A tail that may be the start of an echo is
-    held back until it completes, fails to match, or ``hold_s`` passes (:meth:`expire`,
-    which the client calls while it waits for answers).
+    held back until it completes or fails to match, or :meth:`release` gives it up.
 
-    Modes: ``'off'`` passes everything through; ``'on'`` expects an echo of every write and
-    counts ``echo_missing`` when one is not back within ``timeout_s``; ``'auto'`` expects
-    them too, until :data:`ECHO_MISSES_TO_OFF` are missing in a row with none found in
-    between; then it acts like ``'off'`` until :meth:`reset` (a reconnect: maybe another
-    adapter). :attr:`detected`: True once an echo was found, False after those misses, None
-    before.
+    An echo is missing when, ``timeout_s`` after its write, it has not been found in the
+    bytes received so far; that is judged only when bytes arrive (after matching them), so
+    a reader that was held up and finds the echo late in its buffer does not count it
+    missing. Modes: ``'off'`` passes everything through; ``'on'`` expects an echo of every
+    write (``echo_missing`` counts the ones that did not come); ``'auto'`` expects them too,
+    until :data:`ECHO_MISSES_TO_OFF` in a row are missing although other bytes (answers)
+    came after their write; then it acts like ``'off'`` until :meth:`reset` (a reconnect:
+    maybe another adapter). :attr:`detected`: True once an echo was found, False after
+    those misses, None before.
 
     :param mode: ``'auto'``, ``'on'`` or ``'off'``.
     :param timeout_s: an echo not back this long after its write is missing [s].
-    :param hold_s: longest wait for the rest of an echo whose start arrived [s].
+    :param hold_s: :meth:`release` gives up a held tail this old [s].
     :raises ValueError: on another mode.
     """
 
@@ -63,14 +67,15 @@ class EchoFilter:
         self.mode = mode
         self.timeout_s = float(timeout_s)
         self.hold_s = float(hold_s)
-        self._held_since = 0.0
-        self.released_holds = 0
         self.echoes = 0
         self.echo_bytes = 0
         self.echo_missing = 0
+        self.released_holds = 0
         self._misses = 0
-        self._pending: collections.deque = collections.deque()  # (bytes, written at [s])
+        # [echo bytes, written at [s], other bytes received since]
+        self._pending: collections.deque = collections.deque()
         self._held = bytearray()
+        self._held_since = 0.0
         self.detected: Optional[bool] = {'on': True, 'off': False}.get(mode)
 
     @property
@@ -95,7 +100,10 @@ class EchoFilter:
         """Register a write about to go out at ``t_s``; True if its echo will be removed."""
         if not self.expecting or not data:
             return False
-        self._pending.append((bytes(data), t_s))
+        if len(self._pending) >= ECHO_MAX_PENDING:
+            self._pending.popleft()
+            self.echo_missing += 1
+        self._pending.append([bytes(data), t_s, False])
         return True
 
     def cancel(self, data: bytes) -> None:
@@ -103,51 +111,48 @@ class EchoFilter:
         if self._pending and self._pending[-1][0] == bytes(data):
             self._pending.pop()
 
-    def expire(self, t_s: float) -> bytes:
-        """
-        Drop echoes overdue at ``t_s`` (counted missing); release a tail held too long.
-
-        :returns: held bytes that turned out to be no echo (for the parser).
-        """
-        expired = False
-        while self._pending and t_s - self._pending[0][1] > self.timeout_s:
-            self._pending.popleft()
-            self._missing(1)
-            expired = True
-        if not self._held:
-            return b''
-        if expired:  # (the bytes still held keep their age)
-            held, self._held = self._held, bytearray()
-            return self._match(held)
-        if t_s - self._held_since > self.hold_s:
-            held, self._held = bytes(self._held), bytearray()
-            self.released_holds += 1
-            return held
-        return b''
-
     def feed(self, data: bytes, t_s: float) -> bytes:
         """Bytes received at ``t_s`` -> the bytes that are not an echo (possibly none)."""
-        out = bytearray(self.expire(t_s))
         data = bytes(data)
         buf, self._held = self._held + data, bytearray()
-        out += self._match(buf)
+        out = bytearray(self._match(buf))
         if self._held and len(self._held) <= len(data):
             self._held_since = t_s   # a new tail (else the old one grew: it keeps its age)
+        # Overdue echoes, judged after matching what has arrived.
+        expired = False
+        while self._pending and t_s - self._pending[0][1] > self.timeout_s:
+            _, _, other = self._pending.popleft()
+            expired = True
+            self.echo_missing += 1
+            if other:   # answers came, the echo did not: evidence of an adapter without
+                self._misses += 1
+                if self.mode == 'auto' and self._misses >= ECHO_MISSES_TO_OFF:
+                    self.detected = False
+                    self._pending.clear()
+        if expired and self._held:
+            held, self._held = self._held, bytearray()
+            out += self._match(held)
         return bytes(out)
 
-    def _missing(self, n: int) -> None:
-        self.echo_missing += n
-        self._misses += n
-        if self.mode == 'auto' and self._misses >= ECHO_MISSES_TO_OFF:
-            self.detected = False
-            self._pending.clear()
+    def release(self, t_s: float) -> bytes:
+        """Give up a tail held back longer than ``hold_s`` at ``t_s``: bytes for the parser."""
+        if not self._held or t_s - self._held_since <= self.hold_s:
+            return b''
+        held, self._held = bytes(self._held), bytearray()
+        self.released_holds += 1
+        self._saw_other()
+        return held
+
+    def _saw_other(self) -> None:
+        for entry in self._pending:
+            entry[2] = True
 
     def _match(self, buf: bytearray) -> bytes:
         out = bytearray()
         while self._pending and buf:
             # The first pending echo found in the stream; any older one never came back.
             hit = None
-            for j, (echo, _) in enumerate(self._pending):
+            for j, (echo, _, _) in enumerate(self._pending):
                 i = buf.find(echo)
                 if i >= 0:
                     hit = j, i, echo
@@ -157,6 +162,8 @@ class EchoFilter:
                 echo = self._pending[0][0]
                 keep = next((k for k in range(min(len(echo) - 1, len(buf)), 0, -1)
                              if buf[-k:] == echo[:k]), 0)
+                if len(buf) > keep:
+                    self._saw_other()
                 out += buf[:len(buf) - keep]
                 self._held = bytearray(buf[len(buf) - keep:])
                 return bytes(out)
@@ -167,11 +174,12 @@ class EchoFilter:
             del buf[:i + len(echo)]
             self.echoes += 1
             self.echo_bytes += len(echo)
+            self.echo_missing += j
             self._misses = 0
-            if j:
-                self.echo_missing += j
             if self.mode == 'auto':
                 self.detected = True
+        if buf and self._pending:
+            self._saw_other()
         out += buf
         return bytes(out)
 
@@ -238,17 +246,17 @@ class ServoBusClient:
                 self._rx.extend(pkts)
                 self._cv.notify_all()
 
-    def _expire_echo(self) -> None:
-        """Bytes held back as a possible echo start that are data after all: parse them."""
+    def _release_echo(self) -> None:
+        """Bytes held back as a possible echo start for too long are data: parse them."""
         if self.echo.idle:
             return
         with self._rx_lock:
-            data = self.echo.expire(time.monotonic())
+            data = self.echo.release(time.monotonic())
             pkts = [p for p in self.parser.feed(data) if p.is_status] if data else []
         self._deliver(pkts)
 
     def _drain(self) -> None:
-        self._expire_echo()
+        self._release_echo()
         with self._cv:
             self.late_packets += len(self._rx)
             self._rx.clear()
@@ -293,7 +301,7 @@ class ServoBusClient:
                     break
                 # Wake now and then while bytes are held back as a possible echo start.
                 self._cv.wait(left if self.echo.idle else min(left, self.echo.hold_s))
-            self._expire_echo()
+            self._release_echo()
         return got
 
     # -- instructions ---------------------------------------------------------------------
