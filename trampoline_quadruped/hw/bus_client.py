@@ -114,6 +114,8 @@ class EchoFilter:
     def feed(self, data: bytes, t_s: float) -> bytes:
         """Bytes received at ``t_s`` -> the bytes that are not an echo (possibly none)."""
         data = bytes(data)
+        if not self._pending and not self._held:
+            return data                  # nothing awaited (off, or after the echo came)
         buf, self._held = self._held + data, bytearray()
         out = bytearray(self._match(buf))
         if self._held and len(self._held) <= len(data):
