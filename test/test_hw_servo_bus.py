@@ -151,6 +151,15 @@ def test_bad_driver_params_are_rejected(tmp_path):
     bad.write_text('imu_driver:\n  ros__parameters: {orientation_source: magic}\n')
     with pytest.raises(ValueError, match='orientation_source'):
         params.load_params([bad], 'imu_driver')
+    bad.write_text('servo_bus_driver:\n  ros__parameters: {echo: sometimes}\n')
+    with pytest.raises(ValueError, match='echo.*one of auto, on, off'):
+        params.load_params([bad], 'servo_bus_driver')
+    bad.write_text('foot_switch_driver:\n  ros__parameters: {freeze_timeout: 0.0}\n')
+    with pytest.raises(ValueError, match='freeze_timeout.*below the minimum'):
+        params.load_params([bad], 'foot_switch_driver')
+    bad.write_text('foot_switch_driver:\n  ros__parameters: {freeze_timeout: 1}\n')
+    with pytest.raises(ValueError, match='freeze_timeout.*floating-point'):
+        params.load_params([bad], 'foot_switch_driver')
 
 
 # --- Feetech status bits -------------------------------------------------------------------
