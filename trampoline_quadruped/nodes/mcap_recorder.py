@@ -185,28 +185,28 @@ class McapRecorder(Node):
         if old is not None:
             self.destroy_subscription(old)
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, info, t=topic: self._on_message(t, data, info), qos,
-            raw=True)
+            cls, topic, lambda data, msg_info, t=topic: self._on_message(t, data, msg_info),
+            qos, raw=True)
         self._sub_reliable[topic] = reliable
 
-    def _times(self, info) -> Tuple[int, Optional[int]]:
+    def _times(self, msg_info) -> Tuple[int, Optional[int]]:
         """
         (log time, publish time) in ns as rosbag2's recorder takes them (Jazzy).
 
-        ``info`` is rclpy's message info dict (``source_timestamp``, ``received_timestamp``:
+        ``msg_info`` is rclpy's message info dict (``source_timestamp``, ``received_timestamp``:
         system time, ns). With ``use_sim_time`` the log time is the node clock, so a bag of a
         simulation is on the simulation's time line; the publish time stays the send time.
         An rmw that gives no time (0 or missing) falls back to the node clock / receive time.
         """
-        info = info if isinstance(info, dict) else {}
+        info = msg_info if isinstance(msg_info, dict) else {}
         sent = info.get('source_timestamp') or None
         received = None if self._sim_time else info.get('received_timestamp') or None
         if received is None:
             received = self._rx_clock.now().nanoseconds
         return int(received), None if sent is None else int(sent)
 
-    def _on_message(self, topic: str, data: bytes, info=None) -> None:
-        now, sent = self._times(info)
+    def _on_message(self, topic: str, data: bytes, msg_info=None) -> None:
+        now, sent = self._times(msg_info)
         if not self._fresh_qos.get(topic, True):
             # First message: the publisher is matched, so its offered QoS is known now.
             self._fresh_qos[topic] = True
