@@ -28,6 +28,7 @@ from std_msgs.msg import String
 from trampoline_quadruped.nodes.mcap_recorder import McapRecorder
 from trampoline_quadruped.recording import reader
 from trampoline_quadruped.ros import qos as contract
+from trampoline_quadruped.ros.spin import make_executor
 
 SOAK_S = float(os.environ.get('TRAMPOLINE_SOAK_S', '5'))
 RATE_HZ = 200.0
@@ -260,19 +261,20 @@ def _received(ex, rec, topic, n):
     return spin_until(ex, lambda: rec._writer.topic_counts.get(topic, 0) >= n, 5.0)
 
 
-def _record_times(ctx, tmp_path, name, overrides, publish):
+def _record_times(ctx, tmp_path, name, overrides, publish, kind='single'):
     """
-    Record what ``publish(node, ex, k)`` sends; return {topic: [(log, publish, msg)]}.
+    Record what ``publish(node, ex, rec)`` sends; return ({topic: [(log, publish, msg)]}, w).
 
-    ``publish`` returns the wall time window (before, after) [ns] of message ``k``'s send
-    and receipt by the recorder.
+    ``publish`` returns ``w``, the wall time windows (before, after) [ns] of each message's
+    send and receipt by the recorder. ``kind``: the executor ('single' or 'events', whose
+    rclpy 7.1 implementation passes the message info differently).
     """
     out = tmp_path / f'{name}.mcap'
     rec = McapRecorder(context=ctx, parameter_overrides=[
         Parameter('output', value=str(out)),
         Parameter('topics', value=['/imu/data', '/clock', DIAG])] + overrides)
     node = Node(f'{name}_publisher', context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
+    ex = make_executor(ctx, kind)
     ex.add_node(rec)
     ex.add_node(node)
     windows = publish(node, ex, rec)
@@ -311,8 +313,9 @@ def _publish_far_off_stamps(node, ex, rec):
     return windows
 
 
-def test_log_and_publish_times_are_receive_and_send_times_not_header_stamps(ctx, tmp_path):
-    got, windows = _record_times(ctx, tmp_path, 'times', [], _publish_far_off_stamps)
+@pytest.mark.parametrize('kind', ['single', 'events'])
+def test_log_and_publish_times_are_receive_and_send_times_not_stamps(ctx, tmp_path, kind):
+    got, windows = _record_times(ctx, tmp_path, 'times', [], _publish_far_off_stamps, kind)
     for topic, win in windows.items():
         ours = got[topic]
         assert len(ours) == len(win) == 20, topic

@@ -10,6 +10,7 @@ second). ``/diagnostics`` reports written / dropped counters; SIGINT and SIGTERM
 open segment.
 """
 import importlib
+import inspect
 from typing import Dict, List, Optional, Tuple
 
 from rclpy.node import Node
@@ -46,6 +47,34 @@ def qos_info(profile: QoSProfile) -> QosInfo:
                    liveliness_lease_ns=_ns(profile.liveliness_lease_duration),
                    avoid_ros_namespace_conventions=bool(
                        profile.avoid_ros_namespace_conventions))
+
+
+class RawWithInfo:
+    """
+    Subscription callback that gets the CDR bytes and the rmw message info on any executor.
+
+    rclpy's executors call a callback with two parameters as ``callback(msg, msg_info)``,
+    but the EventsExecutor of the rclpy 7.1 wheels (Jazzy) calls it as
+    ``callback((msg, msg_info))``, the tuple as one argument, which a plain two-argument
+    function cannot take (spin_once then raises ``SystemError: null argument to internal
+    routine``). The declared two-parameter signature makes rclpy take the message info;
+    :meth:`__call__` accepts both forms and calls ``fn(topic, data, msg_info)``.
+    """
+
+    __signature__ = inspect.Signature([
+        inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
+        inspect.Parameter('msg_info', inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, fn, topic: str):
+        self._fn = fn
+        self._topic = topic
+
+    def __call__(self, *args) -> None:
+        if len(args) == 1 and isinstance(args[0], tuple) and len(args[0]) == 2:
+            args = args[0]                          # the EventsExecutor's form
+        data = args[0] if args else b''
+        msg_info = args[1] if len(args) > 1 else None
+        self._fn(self._topic, data, msg_info)
 
 
 def message_class(type_name: str):
@@ -185,8 +214,7 @@ class McapRecorder(Node):
         if old is not None:
             self.destroy_subscription(old)
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, msg_info, t=topic: self._on_message(t, data, msg_info),
-            qos, raw=True)
+            cls, topic, RawWithInfo(self._on_message, topic), qos, raw=True)
         self._sub_reliable[topic] = reliable
 
     def _times(self, msg_info) -> Tuple[int, Optional[int]]:
