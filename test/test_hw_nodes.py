@@ -418,7 +418,9 @@ def test_servo_feetech_echo_auto_then_overcurrent_latches(ros_context, adapter_e
     sim.echo = adapter_echo
     drv = ServoBusDriver(context=ros_context, parameter_overrides=[
         Parameter('port', value=sim.path), Parameter('protocol', value='feetech_sts'),
-        Parameter('response_timeout', value=0.01), Parameter('command_timeout', value=0.1)])
+        # (a long command timeout: a loaded machine starving the test's publisher must not
+        # latch torque off; the timeout has its own test)
+        Parameter('response_timeout', value=0.01), Parameter('command_timeout', value=1.0)])
     g = Graph(ros_context, drv)
     g.sub('/joint_states', JointState, RELIABLE)
     g.pub = g.node.create_publisher(PolygonStamped, '/foot_positions', RELIABLE)
@@ -427,8 +429,13 @@ def test_servo_feetech_echo_auto_then_overcurrent_latches(ros_context, adapter_e
         robot = load_robot_config()
         smap = ServoMap(robot, drv.table)
         feet = robot.nominal_stance + np.array([0.01, 0.0, 0.02])
-        _stream(g, feet, 0.8)
-        assert sim.goal_writes and all(sim.torque.values())
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not (len(sim.goal_writes) > 20
+                                              and all(sim.torque.values())):
+            _stream(g, feet, 0.1)
+        _stream(g, feet, 0.3)
+        assert sim.goal_writes and all(sim.torque.values()), (
+            drv.supervisor.reason, drv.counters, drv.bus.echo.stats())
         goals = sim.goal_writes[-1][1]
         assert [goals[i] for i in smap.ids] == list(smap.feet_to_ticks(feet)[0])
         assert g.wait(lambda: g.msgs['/joint_states']
@@ -436,11 +443,17 @@ def test_servo_feetech_echo_auto_then_overcurrent_latches(ros_context, adapter_e
         # No echo was taken for an answer or a fault; auto found out which adapter it is.
         assert drv.counters['hw_errors'] == 0 and drv.supervisor.state == 'active'
         assert drv.bus.echo.detected is adapter_echo
-        assert (drv.bus.echo.echoes > 100) is adapter_echo
+        # every Sync Write and Sync Read was echoed (> 20 goal writes above): all removed
+        if adapter_echo:
+            assert drv.bus.echo.echoes >= 20 and sim.echoed_bytes > 0
+        else:
+            assert drv.bus.echo.echoes == 0 and sim.echoed_bytes == 0
         # Over-current (status bit 3) on servo 5: torque off everywhere, latched, named.
         sim.fault(5, 0x08)
         t_fault = time.monotonic()
-        _stream(g, robot.nominal_stance, 0.5)
+        while time.monotonic() < t_fault + 5.0 and 'hardware' not in drv.supervisor.reason:
+            _stream(g, robot.nominal_stance, 0.1)
+        _stream(g, robot.nominal_stance, 0.2)
         assert not any(sim.torque.values())
         assert 'hardware error on id 5 (overcurrent)' in drv.supervisor.reason
         assert g.wait(lambda: ERROR in g.diag_levels(t_fault), 3.0)
