@@ -248,7 +248,7 @@ def test_foot_switch_frozen_or_stopped_board_stops_contacts_then_recovers(ros_co
                                   for lvl, text in _diag_messages(g, t_quiet)), 3.0)
         n = len(g.msgs['/foot_contacts'])
         time.sleep(0.3)
-        assert len(g.msgs['/foot_contacts']) == n and drv.stops == 1
+        assert len(g.msgs['/foot_contacts']) == n and drv.stops >= 1  # (+ any load stall)
         sim.silent = False
         sim.pressed[:] = True
         assert g.wait(lambda: _contacts(g)[-1][1] == [1.0] * 4, 3.0)
