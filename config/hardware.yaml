@@ -26,7 +26,8 @@ foot_switch_driver:
     board_rate: 1000.0            # Hz, frame rate of the firmware
     debounce: 0.005               # s (5 ms = 1 control tick)
     publish_rate: 200.0           # Hz; changes are published at once as well
-    stale_timeout: 0.05
+    stale_timeout: 0.05           # s without a frame -> silent, ERROR
+    freeze_timeout: 0.05          # s of frames whose counter does not advance -> silent, ERROR
 
 servo_bus_driver:
   ros__parameters:
@@ -41,3 +42,4 @@ servo_bus_driver:
     bus_watchdog: 0.1             # s (Dynamixel Bus Watchdog, 20 ms units)
     max_missed_reads: 20
     robot_config: ''              # '' = shipped config/robot.yaml
+    echo: auto                    # half-duplex TX echo: on (TX/RX tied), off (U2D2), auto

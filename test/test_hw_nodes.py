@@ -189,6 +189,76 @@ def test_foot_switch_corrupt_frames_and_unplug(feet_graph):
     assert g.wait(lambda: _contacts(g)[-1][1] == [1.0] * 4, 5.0)
 
 
+def _diag_messages(g, since):
+    name = g.driver.get_name()
+    return [(m.status[0].level[0], m.status[0].message) for t, m in g.msgs['/diagnostics']
+            if t >= since and m.status and m.status[0].name.startswith(name)]
+
+
+@pytest.mark.parametrize('ring', [1, 4], ids=['same-frame', 'ring-of-4'])
+def test_foot_switch_frozen_or_stopped_board_stops_contacts_then_recovers(ros_context, ring):
+    freeze_timeout = 0.1
+    sim = FootSwitchSimulator(1000.0).start()
+    sim.freeze_ring = ring
+    drv = FootSwitchDriver(context=ros_context, parameter_overrides=[
+        Parameter('port', value=sim.path), Parameter('debounce', value=0.005),
+        Parameter('freeze_timeout', value=freeze_timeout)])
+    g = Graph(ros_context, drv)
+    g.sub('/foot_contacts', JointState, SENSOR)
+    g.start()
+    try:
+        sim.pressed[:] = [True, False, False, True]
+        assert g.wait(lambda: g.msgs['/foot_contacts']
+                      and _contacts(g)[-1][1] == [1.0, 0.0, 0.0, 1.0], 4.0)
+        # Frozen board: the same frame (or the last 4 in a loop), counter and switches,
+        # while the feet really lift. Before, the driver took it for a still robot.
+        repeats_before = drv.parser.repeated_frames
+        t_freeze = time.monotonic()
+        sim.frozen = True
+        sim.pressed[:] = False
+        assert g.wait(lambda: drv.last_transition[0] == 'frozen', 3.0)
+        assert g.wait(lambda: any(lvl == ERROR and 'frozen' in text and 'not past' in text
+                                  for lvl, text in _diag_messages(g, t_freeze)), 3.0)
+        detected = drv.last_transition[1] - drv.last_advance_mono
+        # Never a publication more than freeze_timeout after the last advancing frame.
+        assert drv.last_publish_mono - drv.last_advance_mono <= freeze_timeout
+        n = len(g.msgs['/foot_contacts'])
+        frames = drv.parser.frames
+        time.sleep(0.5)
+        assert len(g.msgs['/foot_contacts']) == n            # silent while frozen ...
+        assert drv.parser.frames > frames + 100              # ... though frames kept coming
+        assert drv.parser.repeated_frames > repeats_before + 100
+        assert drv.transport.connected
+        assert all(p == [1.0, 0.0, 0.0, 1.0] for t, p in _contacts(g) if t >= t_freeze)
+        # The counter advances again: the real state comes through, ERROR clears.
+        t_thaw = time.monotonic()
+        sim.frozen = False
+        assert g.wait(lambda: _contacts(g)[-1][1] == [0.0] * 4, 3.0)
+        assert g.wait(lambda: any(lvl == 0 for lvl, _ in _diag_messages(g, t_thaw)), 3.0)
+        assert drv.freezes == 1 and drv.last_transition[0] is None
+        # A counter jump: 25 frames lost on the board side, counted, still live.
+        lost, jumps = drv.parser.lost_frames, drv.parser.seq_jumps
+        sim.lose(25)
+        assert g.wait(lambda: drv.parser.lost_frames >= lost + 25, 3.0)
+        assert drv.parser.seq_jumps == jumps + 1 and drv.freezes == 1
+        # The board stops sending (port still open): stopped, silent, then back.
+        t_quiet = time.monotonic()
+        sim.silent = True
+        assert g.wait(lambda: any(lvl == ERROR and 'no frames' in text
+                                  for lvl, text in _diag_messages(g, t_quiet)), 3.0)
+        n = len(g.msgs['/foot_contacts'])
+        time.sleep(0.3)
+        assert len(g.msgs['/foot_contacts']) == n and drv.stops >= 1  # (+ any load stall)
+        sim.silent = False
+        sim.pressed[:] = True
+        assert g.wait(lambda: _contacts(g)[-1][1] == [1.0] * 4, 3.0)
+        print(f'frozen board detected {1e3 * detected:.1f} ms after the last advancing '
+              f'frame (freeze_timeout {1e3 * freeze_timeout:.0f} ms)')
+    finally:
+        g.stop()
+        sim.close()
+
+
 @pytest.fixture
 def servo_graph(ros_context):
     sim = ServoBusSimulator().start()
@@ -340,3 +410,53 @@ def test_servo_bus_silence_beyond_the_bus_watchdog_latches(servo_graph):
     assert res.success
     _stream(g, robot.nominal_stance, 0.5)
     assert all(sim.torque.values())
+
+
+@pytest.mark.parametrize('adapter_echo', [True, False], ids=['echoing-adapter', 'plain-adapter'])
+def test_servo_feetech_echo_auto_then_overcurrent_latches(ros_context, adapter_echo):
+    sim = ServoBusSimulator(protocol='feetech_sts').start()
+    sim.echo = adapter_echo
+    drv = ServoBusDriver(context=ros_context, parameter_overrides=[
+        Parameter('port', value=sim.path), Parameter('protocol', value='feetech_sts'),
+        # (a long command timeout: a loaded machine starving the test's publisher must not
+        # latch torque off; the timeout has its own test)
+        Parameter('response_timeout', value=0.01), Parameter('command_timeout', value=1.0)])
+    g = Graph(ros_context, drv)
+    g.sub('/joint_states', JointState, RELIABLE)
+    g.pub = g.node.create_publisher(PolygonStamped, '/foot_positions', RELIABLE)
+    g.start()
+    try:
+        robot = load_robot_config()
+        smap = ServoMap(robot, drv.table)
+        feet = robot.nominal_stance + np.array([0.01, 0.0, 0.02])
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and not (len(sim.goal_writes) > 20
+                                              and all(sim.torque.values())):
+            _stream(g, feet, 0.1)
+        _stream(g, feet, 0.3)
+        assert sim.goal_writes and all(sim.torque.values()), (
+            drv.supervisor.reason, drv.counters, drv.bus.echo.stats())
+        goals = sim.goal_writes[-1][1]
+        assert [goals[i] for i in smap.ids] == list(smap.feet_to_ticks(feet)[0])
+        assert g.wait(lambda: g.msgs['/joint_states']
+                      and len(g.msgs['/joint_states'][-1][1].name) == 12, 2.0)
+        # No echo was taken for an answer or a fault; auto found out which adapter it is.
+        assert drv.counters['hw_errors'] == 0 and drv.supervisor.state == 'active'
+        assert drv.bus.echo.detected is adapter_echo
+        # every Sync Write and Sync Read was echoed (> 20 goal writes above): all removed
+        if adapter_echo:
+            assert drv.bus.echo.echoes >= 20 and sim.echoed_bytes > 0
+        else:
+            assert drv.bus.echo.echoes == 0 and sim.echoed_bytes == 0
+        # Over-current (status bit 3) on servo 5: torque off everywhere, latched, named.
+        sim.fault(5, 0x08)
+        t_fault = time.monotonic()
+        while time.monotonic() < t_fault + 5.0 and 'hardware' not in drv.supervisor.reason:
+            _stream(g, robot.nominal_stance, 0.1)
+        _stream(g, robot.nominal_stance, 0.2)
+        assert not any(sim.torque.values())
+        assert 'hardware error on id 5 (overcurrent)' in drv.supervisor.reason
+        assert g.wait(lambda: ERROR in g.diag_levels(t_fault), 3.0)
+    finally:
+        g.stop()
+        sim.close()

@@ -47,6 +47,10 @@ FOOT_SWITCH_DRIVER: Tuple[ParamSpec, ...] = (
               'published at once)', 'Hz', 1.0, 2000.0),
     ParamSpec('stale_timeout', 0.05, 'no frame for this long -> stop publishing, ERROR on '
               '/diagnostics', 's', 0.005, 10.0),
+    ParamSpec('freeze_timeout', 0.05, 'frames keep coming but their sequence counter has not '
+              'advanced for this long (a frozen board resending one frame) -> stop '
+              'publishing, ERROR on /diagnostics; the next advancing frame recovers', 's',
+              0.002, 10.0),
 )
 
 SERVO_BUS_DRIVER: Tuple[ParamSpec, ...] = (
@@ -72,6 +76,11 @@ SERVO_BUS_DRIVER: Tuple[ParamSpec, ...] = (
               'ERROR on /diagnostics', '', 1, 10000, kind='int'),
     ParamSpec('robot_config', '', 'path of robot.yaml (geometry, servo calibration); empty '
               '= the shipped config/robot.yaml', kind='string'),
+    ParamSpec('echo', 'auto', 'half-duplex adapter echo: on = every byte written comes back '
+              'before the answers (TX/RX tied, no echo cancellation) and is removed; off = '
+              'none (U2D2, auto-direction RS485); auto = expect and remove it, stop expecting it '
+              'after 3 writes in a row answered without one (decided again on reconnect)',
+              kind='string', choices=('auto', 'on', 'off')),
 )
 
 TABLES = {

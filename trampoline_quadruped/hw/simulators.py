@@ -212,7 +212,11 @@ class FootSwitchSimulator(PtyDevice):
     The foot-switch board: one 5-byte frame per tick at ``rate_hz``.
 
     :attr:`pressed` bool (4,) is the true switch state; :meth:`bounce` makes a switch
-    chatter for a while before settling.
+    chatter for a while before settling. Faults: :attr:`frozen` (a stuck board: its last
+    good frame is sent again every tick, counter and switches unchanged; with
+    :attr:`freeze_ring` = n > 1 it cycles through its last n frames, like a DMA ring),
+    :attr:`silent` (no frames, port still open), :meth:`lose` (skip frames: a counter
+    jump), and :attr:`corrupt_every` (a bad CRC every N frames).
     """
 
     def __init__(self, rate_hz: float = 1000.0, name: str = 'feet'):
@@ -221,23 +225,49 @@ class FootSwitchSimulator(PtyDevice):
         self.seq = 0
         self._bounce: Dict[int, float] = {}
         self.corrupt_every = 0
+        self.frozen = False
+        self.freeze_ring = 1
+        self.silent = False
+        self._skip = 0
+        self._recent: List[bytes] = []   # the last good frames, oldest first
+        self._replay = 0
+        self.frames_sent = 0
 
     def bounce(self, leg: int, duration_s: float) -> None:
         """Leg ``leg`` reads random values for ``duration_s`` before :attr:`pressed`."""
         self._bounce[leg] = time.monotonic() + duration_s
 
+    def lose(self, n: int) -> None:
+        """Drop the next ``n`` frames (their counter values are used up: a jump of ``n``)."""
+        self._skip += int(n)
+
     def on_tick(self, t: float) -> None:
+        if self.silent:
+            return
+        if self.frozen and self._recent:
+            ring = self._recent[-max(1, min(self.freeze_ring, len(self._recent))):]
+            self.write(ring[self._replay % len(ring)])
+            self._replay += 1
+            self.frames_sent += 1
+            return
+        self._replay = 0
         raw = self.pressed.copy()
         for leg, until in list(self._bounce.items()):
             if t < until:
                 raw[leg] = bool(self.seq & 1)  # chatter every frame
             else:
                 del self._bounce[leg]
-        frame = fsp.encode(self.seq, raw)
-        if self.corrupt_every and self.seq % self.corrupt_every == 0:
+        seq, self.seq = self.seq, (self.seq + 1) & 0xFF
+        frame = fsp.encode(seq, raw)
+        if self._skip > 0:
+            self._skip -= 1
+            return
+        if self.corrupt_every and seq % self.corrupt_every == 0:
             frame = frame[:-1] + bytes([frame[-1] ^ 0xFF])
+        else:
+            self._recent = self._recent[-15:] + [frame]
         self.write(frame)
-        self.seq = (self.seq + 1) & 0xFF
+        self.frames_sent += 1
 
 
 class ServoBusSimulator(PtyDevice):
@@ -248,7 +278,9 @@ class ServoBusSimulator(PtyDevice):
     :param protocol: ``'dynamixel2'`` or ``'feetech_sts'``.
     :param max_speed_ticks: position slew limit in ticks/s while torque is on.
     Records :attr:`goal_writes` (monotonic ns, {id: goal ticks}) of every Sync Write of
-    goal positions, :attr:`sync_reads`, :attr:`torque` {id: bool}.
+    goal positions, :attr:`sync_reads`, :attr:`torque` {id: bool}. :attr:`echo` True makes
+    it a half-duplex adapter without echo cancellation: every byte the host writes comes
+    back on RX, before the servos' answers.
     """
 
     def __init__(self, ids: Sequence[int] = tuple(range(1, 13)), protocol: str = 'dynamixel2',
@@ -266,6 +298,8 @@ class ServoBusSimulator(PtyDevice):
         self.instructions = 0
         self.mute: set = set()  # ids that do not answer
         self.hw_error: Dict[int, int] = {}
+        self.echo = False
+        self.echoed_bytes = 0
         self.on_goal: Optional[Callable[[int, Dict[int, int]], None]] = None
         self._last_t = None
         self._lk = threading.RLock()
@@ -322,7 +356,10 @@ class ServoBusSimulator(PtyDevice):
             return
         err = 0
         if sid in self.hw_error:
-            err = self.table.hw_error_mask
+            # Dynamixel: the alert bit (the code is in Hardware Error Status); Feetech STS:
+            # the fault bits themselves are the status byte.
+            err = self.hw_error[sid] if self.table.name == 'feetech_sts' \
+                else self.table.hw_error_mask
         self.write(self.codec.encode_status(sid, err, params))
 
     def _write_regs(self, sid: int, addr: int, data: bytes) -> None:
@@ -336,6 +373,9 @@ class ServoBusSimulator(PtyDevice):
             self.regs[data[0]] = self.regs.pop(sid)
 
     def on_rx(self, data: bytes) -> None:
+        if self.echo:  # TX and RX on one wire: the host hears itself first
+            self.write(data)
+            self.echoed_bytes += len(data)
         for p in self.parser.feed(data):
             with self._lk:
                 self._handle(p)
@@ -391,7 +431,13 @@ class ServoBusSimulator(PtyDevice):
             pass  # a malformed instruction: a real servo ignores it too
 
     def fault(self, sid: int, code: int = 0x04) -> None:
-        """Inject a hardware error (e.g. overheating): torque off, alert bit in statuses."""
+        """
+        Inject a hardware error: torque off, reported in every status of ``sid``.
+
+        :param code: Dynamixel Hardware Error Status bits (0x04 overheating; statuses carry
+            the alert bit), or the Feetech STS status bits (0x04 overheat, 0x08
+            overcurrent, ...; sent as the status byte).
+        """
         with self._lk:
             self.hw_error[sid] = code
             self.regs[sid][self.table.torque_addr] = 0

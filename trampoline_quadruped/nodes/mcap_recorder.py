@@ -10,7 +10,8 @@ second). ``/diagnostics`` reports written / dropped counters; SIGINT and SIGTERM
 open segment.
 """
 import importlib
-from typing import Dict, List, Optional
+import inspect
+from typing import Dict, List, Optional, Tuple
 
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
@@ -46,6 +47,34 @@ def qos_info(profile: QoSProfile) -> QosInfo:
                    liveliness_lease_ns=_ns(profile.liveliness_lease_duration),
                    avoid_ros_namespace_conventions=bool(
                        profile.avoid_ros_namespace_conventions))
+
+
+class RawWithInfo:
+    """
+    Subscription callback that gets the CDR bytes and the rmw message info on any executor.
+
+    rclpy's executors call a callback with two parameters as ``callback(msg, msg_info)``,
+    but the EventsExecutor of the rclpy 7.1 wheels (Jazzy) calls it as
+    ``callback((msg, msg_info))``, the tuple as one argument, which a plain two-argument
+    function cannot take (spin_once then raises ``SystemError: null argument to internal
+    routine``). The declared two-parameter signature makes rclpy take the message info;
+    :meth:`__call__` accepts both forms and calls ``fn(topic, data, msg_info)``.
+    """
+
+    __signature__ = inspect.Signature([
+        inspect.Parameter('msg', inspect.Parameter.POSITIONAL_ONLY),
+        inspect.Parameter('msg_info', inspect.Parameter.POSITIONAL_ONLY)])
+
+    def __init__(self, fn, topic: str):
+        self._fn = fn
+        self._topic = topic
+
+    def __call__(self, *args) -> None:
+        if len(args) == 1 and isinstance(args[0], tuple) and len(args[0]) == 2:
+            args = args[0]                          # the EventsExecutor's form
+        data = args[0] if args else b''
+        msg_info = args[1] if len(args) > 1 else None
+        self._fn(self._topic, data, msg_info)
 
 
 def message_class(type_name: str):
@@ -89,6 +118,7 @@ class McapRecorder(Node):
         self._skipped: Dict[str, str] = {}
         self._closed = False
         self._rx_clock = self.get_clock()
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._diag = Diagnostics(self, 'recording', self._status)
         for topic in self._wanted:
             if topic in contract.CONTRACT:
@@ -176,7 +206,7 @@ class McapRecorder(Node):
         fallback = contract.CONTRACT[topic][1] if topic in contract.CONTRACT else None
         self._writer.add_topic(TopicInfo(
             topic, type_name, definition, self._offered(topic, fallback),
-            self._defs.has_header(type_name), self._type_hash(topic)))
+            self._type_hash(topic)))
         self._fresh_qos[topic] = False
         reliable = self._request_reliable(topic)
         pubs = self._pub_infos(topic)
@@ -190,11 +220,27 @@ class McapRecorder(Node):
         if old is not None:
             self.destroy_subscription(old)
         self._subs[topic] = self.create_subscription(
-            cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+            cls, topic, RawWithInfo(self._on_message, topic), qos, raw=True)
         self._sub_reliable[topic] = reliable
 
-    def _on_message(self, topic: str, data: bytes) -> None:
-        now = self._rx_clock.now().nanoseconds
+    def _times(self, msg_info) -> Tuple[int, Optional[int]]:
+        """
+        (log time, publish time) in ns as rosbag2's recorder takes them (Jazzy).
+
+        ``msg_info`` is rclpy's message info dict (``source_timestamp``, ``received_timestamp``:
+        system time, ns). With ``use_sim_time`` the log time is the node clock, so a bag of a
+        simulation is on the simulation's time line; the publish time stays the send time.
+        An rmw that gives no time (0 or missing) falls back to the node clock / receive time.
+        """
+        info = msg_info if isinstance(msg_info, dict) else {}
+        sent = info.get('source_timestamp') or None
+        received = None if self._sim_time else info.get('received_timestamp') or None
+        if received is None:
+            received = self._rx_clock.now().nanoseconds
+        return int(received), None if sent is None else int(sent)
+
+    def _on_message(self, topic: str, data: bytes, msg_info=None) -> None:
+        now, sent = self._times(msg_info)
         if not self._fresh_qos.get(topic, True):
             # First message: the publisher is matched, so its offered QoS is known now.
             self._fresh_qos[topic] = True
@@ -203,8 +249,8 @@ class McapRecorder(Node):
                 fallback = contract.CONTRACT[topic][1] if topic in contract.CONTRACT else None
                 self._writer.add_topic(TopicInfo(
                     info.topic, info.msg_type, info.definition, self._offered(topic, fallback),
-                    info.has_header, info.type_hash or self._type_hash(topic)))
-        self._writer.push(topic, now, data)
+                    info.type_hash or self._type_hash(topic)))
+        self._writer.push(topic, now, data, sent)
         if self._derived_tf is not None:
             self._derived_tf.feed(topic, data)
 

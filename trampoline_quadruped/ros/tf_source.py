@@ -201,7 +201,7 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
     for topic, durability in ((qos.TF, 'volatile'), (qos.TF_STATIC, 'transient_local')):
         offered = qos_yaml([QosInfo(depth=10 if topic == qos.TF else 1,
                                     durability=durability)])
-        writer.add_topic(TopicInfo(topic, TF_TYPE, definition, offered, False, ''))
+        writer.add_topic(TopicInfo(topic, TF_TYPE, definition, offered, ''))
 
     def sink(topic: str, stamp_ns: int, data: bytes) -> None:
         writer.push(topic, stamp_ns, data)
