@@ -17,11 +17,12 @@ import json
 import math
 import sys
 import time
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from .config import load_sim_config, SimConfig
+from .config import (load_sim_config, load_sim_config_with, set_twin_values,
+                     sim_config_from_doc, SimConfig)
 from .world import World
 from ..analysis.metrics import compute_metrics, metrics_before_tip
 from ..core import params as core_params
@@ -142,6 +143,111 @@ def run(duration_s: float, params: Optional[Mapping[str, Mapping]] = None,
         m['tip_time_s'] = float(world.tip_time)
     return Record(t[sl], contacts[sl], forces[sl], rpy[sl], gyro[sl], pos[sl], feet[sl],
                   safe[sl], m, wall, world.tipped, world.tip_time)
+
+
+@dataclass(frozen=True)
+class Push:
+    """
+    An external wrench on the body (world frame) from ``t_s`` for ``duration_s``.
+
+    ``force`` (3,) N at the body's centre of mass, ``torque`` (3,) N m. It starts at the first
+    control tick at or after ``t_s`` and is applied at every physics step of the window
+    (:meth:`World.push <trampoline_quadruped.sim.world.World.push>`); a push replaces one
+    still running.
+    """
+
+    t_s: float
+    force: Tuple[float, float, float]
+    torque: Tuple[float, float, float]
+    duration_s: float
+
+    @classmethod
+    def parse(cls, text: str) -> 'Push':
+        """
+        Parse ``T,FX,FY,FZ,TX,TY,TZ,DURATION`` (s, N, N m, s).
+
+        :raises ValueError: on anything but 8 finite numbers with T >= 0 and DURATION > 0.
+        """
+        parts = [p.strip() for p in str(text).split(',')]
+        try:
+            v = [float(p) for p in parts]
+        except ValueError:
+            v = []
+        if len(v) != 8 or not all(math.isfinite(x) for x in v):
+            raise ValueError(f'push {text!r}: expected T,FX,FY,FZ,TX,TY,TZ,DURATION '
+                             '(8 numbers: s, N, N m, s)')
+        if v[0] < 0 or v[7] <= 0:
+            raise ValueError(f'push {text!r}: T must be >= 0 and DURATION > 0')
+        return cls(v[0], (v[1], v[2], v[3]), (v[4], v[5], v[6]), v[7])
+
+
+def push_script(world: World, pushes: Sequence[Push]
+                ) -> Optional[Callable[[float, Controller], None]]:
+    """Return a :func:`run` script starting each push on ``world`` at its time (or None)."""
+    todo = sorted(pushes, key=lambda p: p.t_s)
+    if not todo:
+        return None
+
+    def script(t: float, ctl: Controller) -> None:
+        while todo and t >= todo[0].t_s - 1e-9:
+            p = todo.pop(0)
+            world.push(p.torque, p.duration_s, p.force)
+
+    return script
+
+
+def run_with_pushes(duration_s: float, params: Optional[Mapping[str, Mapping]] = None,
+                    robot: Optional[RobotConfig] = None, sim: Optional[SimConfig] = None,
+                    seed: int = 0, pushes: Sequence[Push] = (), **kwargs) -> Record:
+    """:func:`run` on a world of its own with a push schedule (``kwargs`` go to :func:`run`)."""
+    robot = robot or load_robot_config()
+    sim = sim or load_sim_config()
+    world = World(robot, sim, seed=seed)
+    try:
+        return run(duration_s, params, robot, sim, seed=seed, world=world,
+                   script=push_script(world, pushes), **kwargs)
+    finally:
+        world.close()
+
+
+def summary(metrics: Mapping[str, Any]) -> Dict[str, Any]:
+    """Return the scalars of a run's metrics (the per-hop lists dropped)."""
+    return {k: v for k, v in metrics.items() if not isinstance(v, (list, tuple, dict))}
+
+
+def run_summary(duration_s: float, params: Optional[Mapping[str, Mapping]] = None,
+                sim_values: Optional[Mapping[str, Any]] = None, seed: int = 0,
+                sim=None, robot=None, pushes: Sequence[Push] = (),
+                metrics_from_s: float = 0.0, kick_pitch: float = 0.0) -> Dict[str, Any]:
+    """
+    Run one closed loop from plain values and return the run summary (sweeps, on a worker).
+
+    :param duration_s: simulated s.
+    :param params: controller node name -> parameters (see :func:`controller_params`);
+        checked when the controller is built (cross-field rules too).
+    :param sim_values: twin keys set on ``sim`` (see ``sim.config.set_twin_values``).
+    :param seed: the world's seed.
+    :param sim: a sim.yaml path, or its document (a mapping, see ``sim.config.load_sim_doc``),
+        or None for the shipped one.
+    :param robot: a :class:`RobotConfig`, a robot.yaml path, or None for the shipped one.
+    :param pushes: the push schedule.
+    :param metrics_from_s: metrics ignore samples before this time, s.
+    :param kick_pitch: pitch kick at the first flight after 3 s, rad (0 = none).
+    :returns: the scalars of the metrics (``stance_s``, ``flight_s``, ``tipped``...).
+    :raises ValueError: on an invalid parameter or twin value.
+    """
+    if isinstance(sim, Mapping):
+        doc = set_twin_values(sim, sim_values or {})
+        cfg = sim_config_from_doc(doc, 'sim config' + (
+            f' (with {", ".join(f"{k}={v}" for k, v in sim_values.items())})'
+            if sim_values else ''))
+    else:
+        cfg = load_sim_config_with(sim, sim_values)
+    if not isinstance(robot, RobotConfig):
+        robot = load_robot_config(robot)
+    rec = run_with_pushes(duration_s, params, robot, cfg, seed=seed, pushes=pushes,
+                          metrics_from_s=metrics_from_s, kick_pitch=kick_pitch)
+    return summary(rec.metrics)
 
 
 def summary_line(m: Mapping[str, Any]) -> str:

@@ -4,9 +4,10 @@ Twin configuration from ``config/sim.yaml``: physics, servo, IMU and trampoline 
 Everything is SI (m, kg, s, N, rad). Robot geometry is not here: it comes from
 ``robot.yaml`` through :class:`~trampoline_quadruped.core.robot.RobotConfig`.
 """
+import copy
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping, Optional, Tuple
+from typing import Any, Mapping, Optional, Tuple
 
 import yaml
 
@@ -123,13 +124,13 @@ def _trampoline(model: str, d: Mapping, where: str) -> TrampolineConfig:
         recentre=recentre)
 
 
-def load_sim_config(path=None, model: Optional[str] = None) -> SimConfig:
+def load_sim_doc(path=None) -> Tuple[dict, str]:
     """
-    Load and validate ``sim.yaml``.
+    Read ``sim.yaml`` as a YAML document, unvalidated (see :func:`sim_config_from_doc`).
 
     :param path: file path; the shipped ``config/sim.yaml`` when None or empty.
-    :param model: trampoline model overriding ``sim.trampoline`` (None = the file's).
-    :raises ValueError: naming the file and key on a malformed or invalid file.
+    :returns: ``(document, path as text)``.
+    :raises ValueError: naming the file on an unreadable file or malformed YAML.
     """
     path = Path(path) if path else config_path('sim.yaml')
     try:
@@ -140,9 +141,36 @@ def load_sim_config(path=None, model: Optional[str] = None) -> SimConfig:
         raise ValueError(f'{path}: malformed YAML ({exc})') from None
     if not isinstance(doc, dict):
         raise ValueError(f'{path}: expected a mapping with "sim" and "trampolines"')
-    sim = section(doc, 'sim', str(path))
+    return doc, str(path)
+
+
+def load_sim_config(path=None, model: Optional[str] = None) -> SimConfig:
+    """
+    Load and validate ``sim.yaml``.
+
+    :param path: file path; the shipped ``config/sim.yaml`` when None or empty.
+    :param model: trampoline model overriding ``sim.trampoline`` (None = the file's).
+    :raises ValueError: naming the file and key on a malformed or invalid file.
+    """
+    doc, where = load_sim_doc(path)
+    return sim_config_from_doc(doc, where, model)
+
+
+def sim_config_from_doc(doc: Mapping, path: str = 'sim config',
+                        model: Optional[str] = None) -> SimConfig:
+    """
+    Validate a ``sim.yaml`` document (as :func:`load_sim_doc` reads it).
+
+    :param doc: the document: ``sim`` and ``trampolines`` mappings.
+    :param path: names the document in error messages (and becomes ``source``).
+    :param model: trampoline model overriding ``sim.trampoline`` (None = the document's).
+    :raises ValueError: naming the document and key on an invalid value.
+    """
+    if not isinstance(doc, dict):
+        raise ValueError(f'{path}: expected a mapping with "sim" and "trampolines"')
+    sim = section(doc, 'sim', path)
     where = f'{path}: sim'
-    tramps = section(doc, 'trampolines', str(path))
+    tramps = section(doc, 'trampolines', path)
     models = {}
     for name, d in tramps.items():
         if name not in MODELS:
@@ -191,4 +219,92 @@ def load_sim_config(path=None, model: Optional[str] = None) -> SimConfig:
             orientation_noise=number(imu, 'orientation_noise', 0.0, where + '.imu', 0.0, 1.0)),
         tip_angle=number(sim, 'tip_angle', 0.6, where, 0.01, 3.2),
         models=tuple(sorted(models.items())),
-        source=str(path))
+        source=path)
+
+
+# -- twin keys: one scalar of sim.yaml by a dotted name (sweeps, identification) ------------
+#: ``trampoline.*`` are fields of the active bed model (``trampolines.<sim.trampoline>``);
+#: ``contact.*``, ``servo.*``, ``imu.*`` the sections of ``sim``; the rest ``sim.<key>``;
+#: ``trampoline`` alone is the model name.
+TWIN_KEYS: Tuple[str, ...] = (
+    ('trampoline',)
+    + tuple(f'trampoline.{k}' for k in ('mass', 'stiffness', 'damping', 'x_offset',
+                                        'tilt_factor', 'rot_damping', 'recentre'))
+    + tuple(f'servo.{k}' for k in ('position_gain', 'velocity_gain', 'max_torque', 'max_speed'))
+    + tuple(f'imu.{k}' for k in ('gyro_noise', 'accel_noise', 'orientation_noise'))
+    + tuple(f'contact.{k}' for k in ('stiffness', 'damping', 'friction'))
+    + ('physics_dt', 'control_dt', 'gravity', 'solver_iterations', 'floor_z',
+       'start_clearance', 'contact_threshold', 'contact_debounce', 'tip_angle'))
+
+
+def check_twin_key(key: str) -> str:
+    """Return ``key`` without a leading ``sim.``; ValueError if it is not a twin key."""
+    k = key[4:] if key.startswith('sim.') else key
+    if k not in TWIN_KEYS:
+        raise ValueError(f'unknown twin key {key!r}; twin keys: {", ".join(TWIN_KEYS)}')
+    return k
+
+
+def set_twin_values(doc: Mapping, values: Mapping[str, Any]) -> dict:
+    """
+    Return a copy of a ``sim.yaml`` document with twin keys set (the input is unchanged).
+
+    The model name (``trampoline``) is applied first, so ``trampoline.*`` keys change the
+    model it selects. The result is not validated: :func:`sim_config_from_doc` does that.
+
+    :param doc: the document (see :func:`load_sim_doc`).
+    :param values: twin key (with or without ``sim.``) -> value.
+    :raises ValueError: on an unknown key.
+    """
+    out = copy.deepcopy(dict(doc))
+    sim = out.get('sim')
+    sim = dict(sim) if isinstance(sim, dict) else {}
+    out['sim'] = sim
+    items = sorted(((check_twin_key(k), v) for k, v in values.items()),
+                   key=lambda kv: kv[0] != 'trampoline')
+    for key, value in items:
+        head, _, tail = key.partition('.')
+        if key == 'trampoline':
+            sim['trampoline'] = value
+        elif head == 'trampoline':
+            tramps = out.get('trampolines')
+            tramps = dict(tramps) if isinstance(tramps, dict) else {}
+            out['trampolines'] = tramps
+            model = sim.get('trampoline', 'pair')
+            bed = tramps.get(model)
+            tramps[model] = dict(bed) if isinstance(bed, dict) else {}
+            tramps[model][tail] = value
+        elif tail:
+            sec = sim.get(head)
+            sim[head] = dict(sec) if isinstance(sec, dict) else {}
+            sim[head][tail] = value
+        else:
+            sim[key] = value
+    return out
+
+
+def twin_value(cfg: SimConfig, key: str) -> Any:
+    """Return the value of a twin key in a validated config (``trampoline.*`` of its model)."""
+    key = check_twin_key(key)
+    head, _, tail = key.partition('.')
+    if key == 'trampoline':
+        return cfg.trampoline.model
+    if head == 'contact':
+        return {'stiffness': cfg.contact_stiffness, 'damping': cfg.contact_damping,
+                'friction': cfg.friction}[tail]
+    if tail:
+        return getattr(getattr(cfg, head), tail)
+    return getattr(cfg, key)
+
+
+def load_sim_config_with(path=None, values: Optional[Mapping[str, Any]] = None) -> SimConfig:
+    """
+    :func:`load_sim_config` with twin keys set (see :func:`set_twin_values`).
+
+    :raises ValueError: on an unknown key, or naming the key of an invalid value.
+    """
+    doc, where = load_sim_doc(path)
+    if values:
+        doc = set_twin_values(doc, values)
+        where = f'{where} (with {", ".join(f"{k}={v}" for k, v in values.items())})'
+    return sim_config_from_doc(doc, where)

@@ -116,6 +116,7 @@ class World:
         self._t_phys = 0.0
         self._push_until = 0.0
         self._push_torque = (0.0, 0.0, 0.0)
+        self._push_force = (0.0, 0.0, 0.0)
         self.switch = np.zeros(4, bool)
         self._pending = np.full(4, -1.0)
         self.forces = np.zeros(4)
@@ -219,6 +220,10 @@ class World:
             self.bed.apply_springs()
             if self._push_until > self._t_phys:
                 pb.applyExternalTorque(self.body, -1, list(self._push_torque), pb.WORLD_FRAME)
+                if any(self._push_force):
+                    at = pb.getBasePositionAndOrientation(self.body)[0]
+                    pb.applyExternalForce(self.body, -1, list(self._push_force), at,
+                                          pb.WORLD_FRAME)
             pb.stepSimulation()
             self._t_phys += dt
             step_f = [0.0, 0.0, 0.0, 0.0]
@@ -303,9 +308,17 @@ class World:
         pb.resetBaseVelocity(self.body, list(vel if vel is not None else v0),
                              list(ang_vel if ang_vel is not None else w0))
 
-    def push(self, torque_xyz: Sequence[float], duration_s: float) -> None:
-        """Apply a world-frame torque (N m) to the base for the next ``duration_s``."""
+    def push(self, torque_xyz: Sequence[float], duration_s: float,
+             force_xyz: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """
+        Apply a world-frame wrench to the base at every physics step of the next ``duration_s``.
+
+        :param torque_xyz: torque, N m, world frame.
+        :param duration_s: s; a push replaces one still running.
+        :param force_xyz: force, N, world frame, at the base's centre of mass.
+        """
         self._push_torque = tuple(float(v) for v in torque_xyz)
+        self._push_force = tuple(float(v) for v in force_xyz)
         self._push_until = self._t_phys + float(duration_s)
 
     def kick_pitch(self, dpitch: float) -> None:
