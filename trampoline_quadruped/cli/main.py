@@ -9,7 +9,7 @@ import importlib
 import sys
 
 # Subcommand modules, in the order `trampoline --help` lists them.
-SUBCOMMANDS = ('run', 'bag', 'analysis', 'experiments', 'servo', 'params')
+SUBCOMMANDS = ('run', 'bag', 'analysis', 'experiments', 'sweep', 'identify', 'servo', 'params')
 
 
 def build_parser() -> argparse.ArgumentParser:
