@@ -26,7 +26,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- pybullet and mcap have no rosdep keys: `pip install -r requirements.txt` (README). -->
+  <!-- pybullet and mcap have no rosdep keys; dask[distributed] and cma (sweeps and
+       identification, pinned so every Dask worker runs the same versions) come from pip as
+       well: `pip install -r requirements-ros.txt` (README). -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -38,6 +38,8 @@ setup(
         'mcap',
         'zstandard',
         'matplotlib',
+        'dask[distributed]',
+        'cma',
     ],
     zip_safe=True,
     maintainer='trampoline_quadruped maintainers',
