@@ -26,6 +26,8 @@ def add_cluster_args(p: argparse.ArgumentParser) -> None:
                    'the number of cores)')
     g.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT',
                    help='use an existing Dask scheduler instead (docs/SCALING.md)')
+    p.add_argument('--connect-timeout', type=float, default=10.0, metavar='S',
+                   help='with --scheduler: wait this long for it and for a first worker')
 
 
 def add_twin_args(p: argparse.ArgumentParser) -> None:
@@ -71,6 +73,16 @@ def error(msg: str, prog: str = PROG) -> int:
     """Print the one-line error and return exit code 2."""
     print(f'{prog}: error: {msg}', file=sys.stderr)
     return 2
+
+
+def check_cluster_args(args) -> None:
+    """Raise ValueError on a bad ``--workers``, ``--scheduler`` or ``--connect-timeout``."""
+    from ..sweep.cluster import ADDRESS
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f'--workers must be >= 1, got {args.workers}')
+    if args.scheduler is not None and not ADDRESS.match(args.scheduler):
+        raise ValueError(f'--scheduler {args.scheduler!r}: expected tcp://HOST:PORT')
+    check_positive('--connect-timeout', args.connect_timeout)
 
 
 def check_positive(name: str, v: float) -> None:
@@ -133,6 +145,7 @@ def run(args) -> int:
         if not math.isfinite(args.kick):
             raise ValueError('--kick must be finite')
         pushes = tuple(Push.parse(p) for p in args.push)
+        check_cluster_args(args)
         files, params, doc, robot = load_base(args)
         keys = [grid.parse_set(s, doc) for s in args.sets]
         grid.check_unique(keys)
@@ -160,7 +173,8 @@ def run(args) -> int:
 
     t0 = time.monotonic()
     try:
-        with cluster.dask_client(args.workers, args.scheduler) as client:
+        with cluster.dask_client(args.workers, args.scheduler,
+                                 args.connect_timeout) as client:
             n_workers = cluster.worker_count(client)
             t_ready = time.monotonic()
             cancelled = cluster.run_tasks(client, runner.run_task, tasks,

@@ -3,8 +3,10 @@ A Dask client for sweeps: a local cluster on loopback, or an existing scheduler.
 
 The local cluster is ``distributed.LocalCluster`` with N worker processes of one thread each
 (pybullet and the controller are single-threaded Python), the scheduler, nannies and
-workers listening on 127.0.0.1 only, no dashboard. Worker processes inherit the niceness
-of the command (``nice -n 19 trampoline sweep ...``). With ``scheduler`` the client only
+workers listening on 127.0.0.1 only (ports chosen by the OS), no dashboard (the
+scheduler's and workers' HTTP endpoints, health and metrics only, are on 127.0.0.1 as
+well). Worker processes inherit the niceness of the command (``nice -n 19 trampoline
+sweep ...``). With ``scheduler`` the client only
 connects (it listens on nothing); the workers there need this package installed
 (docs/SCALING.md).
 
@@ -73,7 +75,10 @@ def dask_client(workers: Optional[int] = None, scheduler: Optional[str] = None,
             raise ClusterError(f'--workers must be >= 1, got {workers}')
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                host='127.0.0.1', scheduler_port=0, dashboard_address=None,
-                               worker_dashboard_address=None, silence_logs=logging.ERROR)
+                               worker_dashboard_address=None, silence_logs=logging.ERROR,
+                               # the scheduler's HTTP routes (health, metrics; no dashboard)
+                               # on a free loopback port, not 8787
+                               scheduler_kwargs={'dashboard_address': '127.0.0.1:0'})
         client = Client(cluster, set_as_default=False)
     try:
         if scheduler:

@@ -42,9 +42,15 @@ class SweptKey:
 
 def _parse_value(text: str, where: str) -> Any:
     try:
-        return yaml.safe_load(text)
+        v = yaml.safe_load(text)
     except yaml.YAMLError:
         raise ValueError(f'{where}: cannot parse value {text!r}') from None
+    if isinstance(v, str):
+        try:
+            return float(v)  # YAML 1.1 reads 1e4 as a string
+        except ValueError:
+            pass
+    return v
 
 
 def parse_set(text: str, sim_doc: Mapping) -> SweptKey:
@@ -75,6 +81,11 @@ def parse_set(text: str, sim_doc: Mapping) -> SweptKey:
                 raise ValueError(str(exc).replace(f'{where}: ', f'{where}={v}: ', 1)) from None
         values = tuple(raw)
     elif node in NODES:
+        spec = core_params.specs_for(node).get(name)
+        if spec is not None and spec.kind == 'double':
+            # 3000 on a command line means 3000.0 (a params file would be strict)
+            raw = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                   for v in raw]
         try:
             values = tuple(core_params.validate_value(node, name, v) for v in raw)
         except ValueError as exc:
