@@ -17,8 +17,10 @@ the bag's duration; both are reduced to the same **features** after ``from_s`` (
   (``lo_<leg>``), and its duty factor over the window (``duty_<leg>``).
 
 **Loss** (:func:`loss`): the mean over features of ``((twin - bag) / scale)^2`` with
-``scale = abs + rel * |bag|`` from :data:`SCALES` (durations 5-10 ms, about one to two
-control ticks; angles 0.1 deg + 25 %; spectrum fractions 0.1; per-leg timing 5 ms; duty 0.02).
+``scale = abs + rel * |bag|`` from :data:`SCALES`: mean stance 2 ms and flight 4 ms (a
+mean over ten hops resolves well under the 5 ms sample; the stance is what pins the bed's
+stiffness), their spreads 5 and 10 ms, angles 0.1 deg + 25 %, spectrum fractions 0.25,
+per-leg timing 5 ms (one control tick), duty 0.02.
 Spectrum fractions are weighted by ``min(1, bag std / 0.1 deg)`` (the shape of a still
 signal's spectrum is noise). A feature that is NaN on one side only (no complete hop,
 a leg never down) costs :data:`MISSING` = 25; a twin that tips when the bag did not,
@@ -47,7 +49,7 @@ from ..sim.config import check_twin_key, set_twin_values, sim_config_from_doc, t
 BANDS_HZ = (0.5, 2.0, 4.0, 8.0, 16.0, 40.0)
 #: (abs, rel) scale per feature family (prefix)
 SCALES = {
-    'stance_s': (0.005, 0.0), 'flight_s': (0.010, 0.0),
+    'stance_s': (0.002, 0.0), 'flight_s': (0.004, 0.0),
     'stance_std_s': (0.005, 0.0), 'flight_std_s': (0.010, 0.0),
     'pitch_std': (math.radians(0.1), 0.25), 'roll_std': (math.radians(0.1), 0.25),
     'pitch_band': (0.25, 0.0), 'roll_band': (0.25, 0.0),
