@@ -175,6 +175,7 @@ def test_a_failing_point_is_an_error_row_not_a_lost_sweep(three_sweeps):
     (['--params', '/nonexistent.yaml'], 'no such file'),
     (['--push', '1,2'], 'T,FX,FY,FZ,TX,TY,TZ,DURATION'),
     (['--duration', '-1'], '--duration'),
+    (['--graph', '--push', '1,0,0,10,0,0,0,0.1'], 'not with --graph'),
 ])
 def test_sweep_bad_input_exits_2_with_one_line(argv, match, capsys, tmp_path):
     assert main(['sweep', '--out', str(tmp_path)] + argv) == 2
@@ -217,3 +218,23 @@ def test_sweep_and_identify_library_never_import_rclpy():
                        timeout=60)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == '[]'
+
+
+def test_graph_sweep_runs_the_node_graph_and_agrees_with_the_closed_loop(tmp_path):
+    """Each worker runs `trampoline run --mode sim` on a ROS domain of its own."""
+    base = (int(os.environ['ROS_DOMAIN_ID']) + 7) % 100
+    common = ['sweep', '--params', HOPPING, '--set', 'balance_generator.k_py=0.0,0.2865',
+              '--duration', '3', '--skip', '1', '--workers', '2']
+    assert main(common + ['--graph', '--domain-base', str(base),
+                          '--out', str(tmp_path / 'graph')]) == 0
+    assert main(common + ['--out', str(tmp_path / 'closed')]) == 0
+    graph = _read(tmp_path / 'graph' / 'results.csv')
+    closed = _read(tmp_path / 'closed' / 'results.csv')
+    assert len(graph) == 2 and not any(r['error'] for r in graph)
+    assert json.loads((tmp_path / 'graph' / 'results.json').read_text())['meta']['graph']
+    for g, c in zip(graph, closed):
+        # the graph and the closed loop agree tick for tick at first, then at the rounding
+        # level (docs/twin.md): the same hops within one control tick
+        assert abs(float(g['stance_s']) - float(c['stance_s'])) < 0.005
+        assert abs(float(g['flight_s']) - float(c['flight_s'])) < 0.01
+        assert g['tipped'] == c['tipped'] == 'False'

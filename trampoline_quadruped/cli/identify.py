@@ -27,7 +27,8 @@ def register(subparsers) -> None:
         description="Fit twin keys with CMA-ES so that the twin, run with the bag's "
         "controller parameters (--params), reproduces the bag's stance and flight "
         'durations and spread, pitch and roll statistics and spectrum and per-leg contact '
-        'timing. Works on bags of the robot (no /sim/odom needed) and of the twin.')
+        'timing. Works on bags of the robot (no /sim/odom needed) and of the twin. Give BAG '
+        'before --params FILE ... (which takes every file name after it).')
     p.add_argument('bag', help='the recorded bag (x.mcap or a bag directory)')
     add_twin_args(p)
     p.add_argument('--fit', default=DEFAULT_FIT, metavar='KEY,KEY,...',

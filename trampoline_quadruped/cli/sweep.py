@@ -7,6 +7,7 @@ objects the nodes wrap, on the twin) run as one Dask task, on a local cluster bo
 ``OUT/results.csv``, ``OUT/results.json`` and a plot (docs/SCALING.md, README).
 """
 import argparse
+import functools
 import math
 from pathlib import Path
 import sys
@@ -63,6 +64,12 @@ def register(subparsers) -> None:
                    'N m, at every physics step); repeatable')
     p.add_argument('--kick', type=float, default=0.0, metavar='RAD',
                    help='pitch kick at the first flight after 3 s')
+    p.add_argument('--graph', action='store_true',
+                   help='run each point through the full node graph (trampoline run --mode '
+                   'sim in a subprocess, one ROS_DOMAIN_ID per worker, LOCALHOST discovery) '
+                   'instead of the in-process closed loop: about 5x slower; no --push/--kick')
+    p.add_argument('--domain-base', type=int, default=None, metavar='D',
+                   help='--graph: worker i uses ROS_DOMAIN_ID 1 + (D + i) mod 100 (default 40)')
     add_cluster_args(p)
     p.add_argument('--out', default='sweep_out', metavar='DIR', help='output directory')
     p.add_argument('--no-plot', action='store_true', help='skip the plots')
@@ -145,6 +152,12 @@ def run(args) -> int:
         if not math.isfinite(args.kick):
             raise ValueError('--kick must be finite')
         pushes = tuple(Push.parse(p) for p in args.push)
+        if args.graph and (pushes or args.kick):
+            raise ValueError('--push and --kick exist only in the closed loop, not with --graph')
+        if args.domain_base is not None and not (args.graph and args.domain_base >= 0):
+            raise ValueError('--domain-base needs --graph and a value >= 0')
+        if args.graph and args.robot and not Path(args.robot).is_file():
+            raise ValueError(f'--robot {args.robot}: no such file')
         check_cluster_args(args)
         files, params, doc, robot = load_base(args)
         keys = [grid.parse_set(s, doc) for s in args.sets]
@@ -177,7 +190,14 @@ def run(args) -> int:
                                  args.connect_timeout) as client:
             n_workers = cluster.worker_count(client)
             t_ready = time.monotonic()
-            cancelled = cluster.run_tasks(client, runner.run_task, tasks,
+            fn = runner.run_task
+            if args.graph:
+                robot_path = str(Path(args.robot).resolve()) if args.robot else None
+                fn = functools.partial(runner.run_graph_task, robot_path=robot_path,
+                                       domain_base=args.domain_base
+                                       if args.domain_base is not None
+                                       else runner.GRAPH_DOMAIN_BASE)
+            cancelled = cluster.run_tasks(client, fn, tasks,
                                           sweep.keys_for_dask(uuid.uuid4().hex[:12]),
                                           on_result)
             t_end = time.monotonic()
@@ -188,7 +208,8 @@ def run(args) -> int:
             'robot': args.robot or str(config_path('robot.yaml')),
             'duration_s': args.duration, 'metrics_from_s': args.skip,
             'pushes': [p.__dict__ for p in pushes], 'kick_pitch_rad': args.kick,
-            'workers': n_workers, 'scheduler': args.scheduler or 'local',
+            'graph': bool(args.graph), 'workers': n_workers,
+            'scheduler': args.scheduler or 'local',
             'startup_s': round(t_ready - t0, 3), 'runs_wall_s': round(t_end - t_ready, 3),
             'cancelled': cancelled}
     csv_path, json_path = runner.write_results(sweep, out, meta)

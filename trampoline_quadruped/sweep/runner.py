@@ -17,15 +17,21 @@ import csv
 from dataclasses import dataclass, field
 import json
 import math
+import os
 from pathlib import Path
+import subprocess
+import sys
+import tempfile
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
+import yaml
 
 from .grid import column_names, points, split_point, SweptKey
 from ..analysis.metrics import compute_metrics
 from ..core.robot import RobotConfig
 from ..sim import closed_loop
+from ..sim.config import set_twin_values, sim_config_from_doc
 
 #: the scalar metrics of a run, in table order
 METRICS: Tuple[str, ...] = tuple(
@@ -158,3 +164,79 @@ def write_results(sweep: Sweep, out_dir: Path, meta: Optional[Mapping[str, Any]]
            'rows': [{h: _jsonable(r.get(h)) for h in sweep.header} for r in rows]}
     json_path.write_text(json.dumps(doc, indent=1) + '\n')
     return csv_path, json_path
+
+
+# -- through the node graph (`trampoline sweep --graph`) -------------------------------------
+#: ROS domains of graph runs: GRAPH_DOMAIN_BASE + the worker's index (mod 100, from 1)
+GRAPH_DOMAIN_BASE = 40
+
+
+def graph_domain(base: int = GRAPH_DOMAIN_BASE) -> int:
+    """
+    Return the ROS_DOMAIN_ID of this worker's graph runs (one per worker process).
+
+    A local cluster names its workers 0..N-1; another worker uses its process id. With
+    ``LOCALHOST`` discovery only the workers of one machine could hear each other, and each
+    runs one task at a time, so one domain per worker keeps concurrent graphs apart.
+    """
+    try:
+        from distributed import get_worker
+        name = get_worker().name
+        index = int(name) if str(name).lstrip('-').isdigit() else os.getpid()
+    except (ImportError, ValueError):
+        index = os.getpid()
+    return 1 + (int(base) + index) % 100
+
+
+def run_graph_task(task: Task, robot_path: Optional[str] = None,
+                   domain_base: int = GRAPH_DOMAIN_BASE) -> Dict[str, Any]:
+    """
+    Run one task through the full node graph: ``trampoline run --mode sim`` in a subprocess.
+
+    The point's controller parameters go in a params file, its twin values in a sim.yaml
+    (``sim_bridge`` ``sim_config``) with the seed; ``ROS_DOMAIN_ID`` is the worker's own
+    (:func:`graph_domain`) and discovery ``LOCALHOST``. The summary is the run's
+    ``--summary-json`` (metrics after ``metrics_from_s``; ``tipped`` over the whole run).
+    Pushes and kicks do not exist in the graph (the caller refuses them).
+    """
+    try:
+        doc = set_twin_values(task.sim_doc, task.sim_values)
+        sim_config_from_doc(doc, 'sim config')
+        with tempfile.TemporaryDirectory(prefix='trampoline_graph_') as tmp:
+            tmp = Path(tmp)
+            (tmp / 'sim.yaml').write_text(yaml.safe_dump(doc, sort_keys=False))
+            sections = {node: {'ros__parameters': dict(values)}
+                        for node, values in task.params.items()}
+            bridge = {'sim_config': str(tmp / 'sim.yaml'), 'seed': int(task.seed)}
+            if robot_path:
+                bridge['robot_config'] = str(robot_path)
+                for sec in sections.values():
+                    sec['ros__parameters']['robot_config'] = str(robot_path)
+            for sec in sections.values():
+                sec['ros__parameters'].pop('use_sim_time', None)
+            sections['sim_bridge'] = {'ros__parameters': bridge}
+            (tmp / 'params.yaml').write_text(yaml.safe_dump(sections, sort_keys=False))
+            env = dict(os.environ, ROS_DOMAIN_ID=str(graph_domain(domain_base)),
+                       ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+            cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
+                   'sim', '--params', str(tmp / 'params.yaml'), '--duration',
+                   repr(float(task.duration_s)), '--settle', repr(float(task.metrics_from_s)),
+                   '--summary-json', str(tmp / 'summary.json'), '--quiet']
+            r = subprocess.run(cmd, env=env, capture_output=True, text=True,
+                               timeout=120 + 20 * task.duration_s)
+            out = tmp / 'summary.json'
+            if not out.is_file():
+                last = (r.stderr.strip().splitlines() or [f'exit {r.returncode}'])[-1]
+                return {'summary': {}, 'error': f'graph run failed: {last}'}
+            s = json.loads(out.read_text())
+        summary = {k: (float('nan') if s.get(k) is None and k in _FLOAT_METRICS
+                       else s.get(k)) for k in METRICS}
+        return {'summary': summary, 'error': ''}
+    except Exception as exc:  # noqa: B902 - every failure of a run becomes its row
+        text = str(exc).splitlines()[0] if str(exc) else ''
+        return {'summary': {}, 'error': f'{type(exc).__name__}: {text}'}
+
+
+_FLOAT_METRICS = tuple(
+    k for k, v in compute_metrics(np.arange(3) * 0.005, np.zeros((3, 4), bool),
+                                  np.zeros((3, 3))).items() if isinstance(v, float))
