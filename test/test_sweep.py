@@ -9,6 +9,7 @@ import sys
 import time
 
 import numpy as np
+import psutil
 import pytest
 import yaml
 
@@ -89,6 +90,25 @@ def test_push_parse_and_a_lateral_push_moves_the_body():
     assert pushed.pos[after, 2].max() - calm.pos[after, 2].max() > 0.01
 
 
+def _listening(pid, children=True):
+    """(address, port) that process ``pid`` (and its children) listen on (TCP)."""
+    procs = [psutil.Process(pid)]
+    if children:
+        procs += procs[0].children(recursive=True)
+    return {(c.laddr.ip, c.laddr.port) for p in procs for c in p.net_connections(kind='inet')
+            if c.status == psutil.CONN_LISTEN}
+
+
+def test_local_cluster_listens_on_loopback_only():
+    from trampoline_quadruped.sweep.cluster import dask_client, worker_count
+    before = _listening(os.getpid(), children=False)
+    with dask_client(workers=2) as client:
+        assert worker_count(client) == 2
+        new = _listening(os.getpid()) - before   # the scheduler here, nannies and workers
+        assert len(new) >= 5 and {ip for ip, _ in new} == {'127.0.0.1'}, new
+        assert all(a.startswith('tcp://127.0.0.1:') for a in client.scheduler_info()['workers'])
+
+
 def _read(path):
     with open(path, newline='') as f:
         return list(csv.DictReader(f))
@@ -111,8 +131,10 @@ def three_sweeps(tmp_path_factory):
         assert main(args + extra + ['--out', str(outs[name])]) == 0
     sched_file = tmp / 'scheduler.json'
     dask = [sys.executable, '-m', 'distributed.cli.dask_scheduler']
-    sched = subprocess.Popen(dask + ['--host', '127.0.0.1', '--port', '0', '--no-dashboard',
-                                     '--scheduler-file', str(sched_file)], env=ENV,
+    # --dashboard-address too: without it the HTTP routes of both listen on 0.0.0.0
+    loopback = ['--host', '127.0.0.1', '--no-dashboard', '--dashboard-address', '127.0.0.1:0']
+    sched = subprocess.Popen(dask + loopback + ['--port', '0', '--scheduler-file',
+                                                str(sched_file)], env=ENV,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     worker = None
     try:
@@ -123,12 +145,14 @@ def three_sweeps(tmp_path_factory):
         address = json.loads(sched_file.read_text())['address']
         assert address.startswith('tcp://127.0.0.1:'), address
         worker = subprocess.Popen(
-            [sys.executable, '-m', 'distributed.cli.dask_worker', address, '--host',
-             '127.0.0.1', '--nthreads', '1', '--nworkers', '1', '--no-dashboard'], env=ENV,
+            [sys.executable, '-m', 'distributed.cli.dask_worker', address, '--nthreads', '1',
+             '--nworkers', '1'] + loopback, env=ENV,
             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         outs['external'] = tmp / 'external'
         assert main(args + ['--scheduler', address, '--connect-timeout', '60',
                             '--out', str(outs['external'])]) == 0
+        for p in (sched, worker):
+            assert {ip for ip, _ in _listening(p.pid)} == {'127.0.0.1'}
     finally:
         for p in (worker, sched):
             if p is not None:
