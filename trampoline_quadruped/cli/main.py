@@ -9,7 +9,10 @@ import importlib
 import sys
 
 # Subcommand modules, in the order `trampoline --help` lists them.
-SUBCOMMANDS = ('run', 'bag', 'analysis', 'experiments', 'sweep', 'identify', 'servo', 'params')
+SUBCOMMANDS = ('run', 'bag', 'analysis', 'experiments', 'servo', 'params')
+
+# The Dask cluster tools (docs/SCALING.md), listed after those.
+CLUSTER_SUBCOMMANDS = ('sweep', 'identify')
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -17,7 +20,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog='trampoline',
         description='Quadruped hopping and bounding on a trampoline: run, record, analyse.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
-    for name in SUBCOMMANDS:
+    for name in SUBCOMMANDS + CLUSTER_SUBCOMMANDS:
         try:
             module = importlib.import_module(f'trampoline_quadruped.cli.{name}')
         except ModuleNotFoundError as exc:

@@ -116,7 +116,8 @@ class World:
         self._t_phys = 0.0
         self._push_until = 0.0
         self._push_torque = (0.0, 0.0, 0.0)
-        self._push_force = (0.0, 0.0, 0.0)
+        self._push_force = [0.0, 0.0, 0.0]
+        self._push_force_steps = 0
         self.switch = np.zeros(4, bool)
         self._pending = np.full(4, -1.0)
         self.forces = np.zeros(4)
@@ -217,13 +218,14 @@ class World:
         hold = self.cfg.contact_debounce
         dt = self.cfg.physics_dt
         for _ in range(n):
+            if self._push_force_steps > 0:  # cleared by each stepSimulation: every step
+                self._push_force_steps -= 1
+                pb.applyExternalForce(self.body, -1, self._push_force,
+                                      pb.getBasePositionAndOrientation(self.body)[0],
+                                      pb.WORLD_FRAME)
             self.bed.apply_springs()
             if self._push_until > self._t_phys:
                 pb.applyExternalTorque(self.body, -1, list(self._push_torque), pb.WORLD_FRAME)
-                if any(self._push_force):
-                    at = pb.getBasePositionAndOrientation(self.body)[0]
-                    pb.applyExternalForce(self.body, -1, list(self._push_force), at,
-                                          pb.WORLD_FRAME)
             pb.stepSimulation()
             self._t_phys += dt
             step_f = [0.0, 0.0, 0.0, 0.0]
@@ -318,8 +320,10 @@ class World:
         :param force_xyz: force, N, world frame, at the base's centre of mass.
         """
         self._push_torque = tuple(float(v) for v in torque_xyz)
-        self._push_force = tuple(float(v) for v in force_xyz)
         self._push_until = self._t_phys + float(duration_s)
+        self._push_force = [float(v) for v in force_xyz]
+        steps = int(math.ceil(float(duration_s) / self.cfg.physics_dt - 1e-9))
+        self._push_force_steps = steps if any(self._push_force) else 0
 
     def kick_pitch(self, dpitch: float) -> None:
         """Rotate the base by ``dpitch`` rad about its body y axis (a pitch disturbance)."""
