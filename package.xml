@@ -29,9 +29,11 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
-  <!-- pybullet, mcap and foxglove-sdk have no rosdep keys: `pip install -r
-       requirements-ros.txt` (README). tf2_msgs is optional at run time: without it (the
-       PyPI wheels) the recorder and foxglove_server make /tf themselves. -->
+  <!-- pybullet, mcap and foxglove-sdk have no rosdep keys; dask[distributed] and cma
+       (sweeps and identification, pinned so every Dask worker runs the same versions) come
+       from pip as well: `pip install -r requirements-ros.txt` (README). tf2_msgs is optional
+       at run time: without it (the PyPI wheels) the recorder and foxglove_server make /tf
+       themselves. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

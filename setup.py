@@ -43,6 +43,8 @@ setup(
         'zstandard',
         'matplotlib',
         'foxglove-sdk',
+        'dask[distributed]',
+        'cma',
     ],
     zip_safe=True,
     maintainer='trampoline_quadruped maintainers',

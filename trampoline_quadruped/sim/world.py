@@ -133,6 +133,8 @@ class World:
         self._t_phys = 0.0
         self._push_until = 0.0
         self._push_torque = (0.0, 0.0, 0.0)
+        self._push_force = [0.0, 0.0, 0.0]
+        self._push_force_steps = 0
         self.switch = np.zeros(4, bool)
         self._pending = np.full(4, -1.0)
         self.forces = np.zeros(4)
@@ -239,6 +241,11 @@ class World:
         t_phys = self._t_phys
         body = self.body
         for _ in range(n):
+            if self._push_force_steps > 0:  # cleared by each stepSimulation: every step
+                self._push_force_steps -= 1
+                pb.applyExternalForce(self.body, -1, self._push_force,
+                                      pb.getBasePositionAndOrientation(self.body)[0],
+                                      pb.WORLD_FRAME)
             self.bed.apply_springs()
             if self._push_until > t_phys:
                 pb.applyExternalTorque(body, -1, list(self._push_torque), pb.WORLD_FRAME)
@@ -329,10 +336,20 @@ class World:
         pb.resetBaseVelocity(self.body, list(vel if vel is not None else v0),
                              list(ang_vel if ang_vel is not None else w0))
 
-    def push(self, torque_xyz: Sequence[float], duration_s: float) -> None:
-        """Apply a world-frame torque (N m) to the base for the next ``duration_s``."""
+    def push(self, torque_xyz: Sequence[float], duration_s: float,
+             force_xyz: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """
+        Apply a world-frame wrench to the base at every physics step of the next ``duration_s``.
+
+        :param torque_xyz: torque, N m, world frame.
+        :param duration_s: s; a push replaces one still running.
+        :param force_xyz: force, N, world frame, at the base's centre of mass.
+        """
         self._push_torque = tuple(float(v) for v in torque_xyz)
         self._push_until = self._t_phys + float(duration_s)
+        self._push_force = [float(v) for v in force_xyz]
+        steps = int(math.ceil(float(duration_s) / self.cfg.physics_dt - 1e-9))
+        self._push_force_steps = steps if any(self._push_force) else 0
 
     def kick_pitch(self, dpitch: float) -> None:
         """Rotate the base by ``dpitch`` rad about its body y axis (a pitch disturbance)."""
