@@ -94,8 +94,18 @@ def _check_args(args) -> List[str]:
 
 
 def _node_names(args) -> List[str]:
+    """
+    The graph this run starts (the launch files' list, cli/graph.py).
+
+    ``state_publisher`` (URDF, TF and the Fig. 10 helper topics) is for viewers: it runs
+    when something records or serves the graph (``--record``, ``--foxglove``); a plain
+    run is the control loop alone (it costs two deliveries and two publishes per tick).
+    """
     from . import graph
-    return graph.node_names(args.mode, bool(args.record))
+    names = graph.node_names(args.mode, bool(args.record))
+    if not (args.record or getattr(args, 'foxglove', None) is not None):
+        names = [n for n in names if n != 'state_publisher']
+    return names
 
 
 def _overrides(name: str, args) -> Dict[str, object]:
