@@ -19,11 +19,11 @@ Lockstep (default), a state machine that never blocks in a callback:
 ``realtime``: tick k is due at the absolute wall-clock deadline ``t0 + (k + 1) *
 control_dt`` (steady clock; no drift, no per-tick sleep error; checked by a steady timer
 and on every answer). A due tick whose answer is in is stepped (after its deadline:
-counted ``late_steps``); one still unanswered a whole period after its deadline is
-stepped with the latest command (``missed_ticks``), so the twin never falls behind the
-wall clock by more than a period, and catches up after a pause (a lag beyond
-``REALTIME_RESYNC_S`` is dropped and counted in ``overruns``). Same seed, same commands ->
-same run (lockstep).
+counted ``late_steps``), and a twin behind the wall clock catches up as fast as the
+answers come; a tick still unanswered a whole period after it was published is stepped
+with the latest command (``missed_ticks``). A lag beyond ``REALTIME_RESYNC_S`` (a paused
+process) is dropped and counted in ``overruns``. Same seed, same commands -> same run
+(lockstep).
 """
 import sys
 import time
@@ -256,8 +256,8 @@ class SimBridge(Node):
             if self._latest_cmd_ns == self._t_ns():
                 if lag > 0.0:
                     self.late_steps += 1
-            elif lag >= dt:
-                self.missed_ticks += 1                          # a period past, no answer
+            elif now - self._sent_at >= dt:
+                self.missed_ticks += 1                          # a period unanswered
             else:
                 return                                          # wait for the answer
             self._step()
