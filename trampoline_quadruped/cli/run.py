@@ -95,7 +95,7 @@ def _check_args(args) -> List[str]:
 
 def _node_names(args) -> List[str]:
     """
-    The graph this run starts (the launch files' list, cli/graph.py).
+    Return the graph this run starts (the launch files' list, cli/graph.py).
 
     ``state_publisher`` (URDF, TF and the Fig. 10 helper topics) is for viewers: it runs
     when something records or serves the graph (``--record``, ``--foxglove``); a plain
