@@ -73,7 +73,7 @@ def _copy_topics(src: Path, dst: Path, topics) -> None:
         if channel.topic not in seen:
             w.add_topic(TopicInfo(channel.topic, schema.name, schema.data.decode(),
                                   channel.metadata.get('offered_qos_profiles', ''),
-                                  has_header=True))
+                                  ))
             seen.add(channel.topic)
         w.push(channel.topic, msg.log_time, msg.data)
     w.close()

@@ -308,7 +308,8 @@ def _summarise(args, series, extra) -> dict:
         whole = {k: _jsonable(v) for k, v in compute_metrics(t, c, rpy).items()}
         start = t[0] + args.settle
         steady = t >= start
-        if t[-1] - start < 2.0:                   # too short to skip the build-up
+        if t[-1] - start < 2.0 - 0.01:            # too short to skip the build-up (the last
+            # sample is one tick before --duration, which the twin now stops at exactly)
             steady[:] = True
             start = t[0]
         m = compute_metrics(t[steady], c[steady], rpy[steady])
