@@ -7,6 +7,7 @@ the CPU time per tick of the in-process controller graph as a ratio to a bare rc
 of the same topology (``cli/bench_nodes.py``) driven the same way in the same test. The
 figures themselves come from ``trampoline bench`` (docs/PERFORMANCE.md).
 """
+import gc
 import time
 
 from geometry_msgs.msg import PolygonStamped
@@ -129,11 +130,18 @@ def test_a_tick_is_one_message_per_node_on_serialized_subscriptions(ros_context)
 
 
 def test_cpu_per_tick_against_the_bare_rclpy_baseline(ros_context):
+    # As the nodes do after start-up (ros/spin.py): what the earlier tests left on the heap
+    # must not make the collector's passes part of the controller's bill.
+    gc.collect()
+    gc.freeze()
     # Alternate the two graphs so a change in the machine's load hits both alike.
     base, ctl = [], []
-    for _ in range(2):
-        base.append(_drive_baseline(ros_context, TICKS // 2))
-        ctl.append(_drive_controller(ros_context, TICKS // 2)[0])
+    try:
+        for _ in range(3):
+            base.append(_drive_baseline(ros_context, TICKS // 2))
+            ctl.append(_drive_controller(ros_context, TICKS // 2)[0])
+    finally:
+        gc.unfreeze()
     ratio = min(ctl) / min(base)
     print(f'CPU per tick: controller graph {min(ctl) * 1e3:.3f} ms, bare baseline '
           f'{min(base) * 1e3:.3f} ms, ratio {ratio:.2f} (limit {MAX_CPU_RATIO})')
