@@ -505,7 +505,10 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
         try:
             pubs = []
             for topic, (typ, prof) in contract.CONTRACT.items():
-                cls = _msg_class(typ)
+                try:
+                    cls = _msg_class(typ)
+                except ImportError:
+                    continue                    # tf2_msgs is not on PyPI
                 qos = QoSProfile(depth=5000, reliability=prof.reliability,
                                  durability=prof.durability)
                 pubs.append((node.create_publisher(cls, topic, qos), _sample(cls)))
@@ -534,11 +537,12 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             _stop([rec], timeout_s=20.0)
         info = bag_info(bag)
         topics = info.topics
-        recorded = sum(topics[t].count for t in contract.CONTRACT if t in topics)
-        published = n * len(contract.CONTRACT)
+        names = [p.topic_name for p, _ in pubs]
+        recorded = sum(topics[t].count for t in names if t in topics)
+        published = n * len(names)
         if '/diagnostics' in topics:
             recorded -= max(0, topics['/diagnostics'].count - n)   # its own diagnostics
-        row = {'rate_hz_per_topic': rate, 'topics': len(contract.CONTRACT),
+        row = {'rate_hz_per_topic': rate, 'topics': len(names),
                'msgs_per_s': round(achieved, 0), 'published': published,
                'recorded': recorded, 'lost': published - recorded}
         results.append(row)
@@ -644,7 +648,9 @@ def _print(r: dict) -> None:
     for kind in ('baseline', 'controller'):
         for layout in ('one', 'separate'):
             d = _get(r, kind, layout)
-            if d:
+            if d and 'error' in d:
+                print(f'  {kind:10s} {layout:8s} {d["error"]}')
+            elif d:
                 extra = f", late {d['late_ticks']}" if 'late_ticks' in d else ''
                 print(f'  {kind:10s} {layout:8s} latency p50 {d["p50_ms"]} / p99 {d["p99_ms"]}'
                       f' / max {d["max_ms"]} ms ({d["received"]}/{d["sent"]}){extra}')
@@ -667,7 +673,9 @@ def _print(r: dict) -> None:
                                                             'flight_s', 'ms_per_tick',
                                                             'error')))
     d = _get(r, 'recorder')
-    if d:
+    if d and 'error' in d:
+        print(f'  recorder: {d["error"]}')
+    elif d:
         print(f'  recorder max lossless {d["max_lossless_msgs_per_s"]} msg/s; runs '
               + '; '.join(f"{x['msgs_per_s']:.0f}/s lost {x['lost']}" for x in d['runs']))
     print('  targets:')
@@ -687,7 +695,9 @@ def markdown(r: dict) -> str:
     for kind in ('baseline', 'controller'):
         for layout in ('one', 'separate'):
             d = _get(r, kind, layout)
-            if d:
+            if d and 'error' in d:
+                out.append(f"| {kind} | {layout} | {d['error']} | | |")
+            elif d:
                 out.append(f"| {kind} | {layout} | {d['p50_ms']} / {d['p99_ms']} / "
                            f"{d['max_ms']} | {d['received']}/{d['sent']} | "
                            f"{d.get('late_ticks', '')} |")
@@ -715,7 +725,9 @@ def markdown(r: dict) -> str:
                        f"{f('late_steps')} | {f('stance_s')} / {f('flight_s')} | "
                        f"{f('two_leg_landings')} |")
     d = _get(r, 'recorder')
-    if d:
+    if d and 'error' in d:
+        out += ['', f"Recorder: {d['error']}"]
+    elif d:
         out += ['', f"Recorder: {d['max_lossless_msgs_per_s']} msg/s with zero loss "
                 '(11 contract topics): ' + '; '.join(
                     f"{x['msgs_per_s']:.0f} msg/s lost {x['lost']}" for x in d['runs']) + '.']
@@ -726,6 +738,16 @@ def markdown(r: dict) -> str:
     if r.get('ratios'):
         out += ['', 'Ratios: ' + ', '.join(f'{k} {v}' for k, v in r['ratios'].items()) + '.']
     return '\n'.join(out) + '\n'
+
+
+def _guarded(fn, *args) -> dict:
+    """Run one measurement; a failure is its figure (``error``), not the end of the run."""
+    try:
+        return fn(*args)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # noqa: BLE001 - report it with the other figures
+        return {'error': f'{type(exc).__name__}: {exc}'}
 
 
 def run(args) -> int:
@@ -755,20 +777,20 @@ def run(args) -> int:
                     for layout in ('one', 'separate'):
                         progress.step(f'{kind}: {layout} process' +
                                       ('' if layout == 'one' else 'es'))
-                        r[kind][layout] = _latency(kind, layout, SECONDS['latency'][q], tmp,
-                                                   progress)
+                        r[kind][layout] = _guarded(_latency, kind, layout,
+                                                   SECONDS['latency'][q], tmp, progress)
             if 'hardware' in only:
                 r['hardware'] = {}
                 for layout in ('one', 'separate'):
                     progress.step(f'hardware: {layout} process' +
                                   ('' if layout == 'one' else 'es'))
-                    r['hardware'][layout] = _hardware(layout, SECONDS['hardware'][q], tmp,
-                                                      progress)
+                    r['hardware'][layout] = _guarded(_hardware, layout,
+                                                     SECONDS['hardware'][q], tmp, progress)
             if 'twin' in only:
-                r['twin'] = _twin(bool(args.quick), tmp, progress)
+                r['twin'] = _guarded(_twin, bool(args.quick), tmp, progress)
             if 'recorder' in only:
                 progress.step('recorder')
-                r['recorder'] = _recorder(SECONDS['recorder'][q], tmp, progress)
+                r['recorder'] = _guarded(_recorder, SECONDS['recorder'][q], tmp, progress)
     except KeyboardInterrupt:
         interrupted = True
         print('\ntrampoline bench: interrupted; figures so far:', file=sys.stderr)
