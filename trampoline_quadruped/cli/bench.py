@@ -530,6 +530,7 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                 if k % int(rate) == 0:
                     progress.show(f'recorder: {rate * len(pubs):.0f} msg/s')
             achieved = n * len(pubs) / (time.monotonic() - t0)
+            names = [p.topic_name for p, _ in pubs]
             time.sleep(1.0)
         finally:
             node.destroy_node()
@@ -537,7 +538,6 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             _stop([rec], timeout_s=20.0)
         info = bag_info(bag)
         topics = info.topics
-        names = [p.topic_name for p, _ in pubs]
         recorded = sum(topics[t].count for t in names if t in topics)
         published = n * len(names)
         if '/diagnostics' in topics:
