@@ -78,7 +78,7 @@ class LegKinematics:
 
     def _forward_rows(self, q):
         # Plain floats per leg: on (4,) arrays numpy's per-call overhead is most of the cost
-        # (measured: this and the IK below went from 94 to about 30 us per call).
+        # (measured: the IK went from 50 to 20 us per call, docs/PERFORMANCE.md).
         l1, l2 = self.l1, self.l2
         out = []
         for (q0, q1, q2), (hx, hy, hz) in zip(q, self._hips):

@@ -212,9 +212,8 @@ class SerialTransport:
     def _read_loop(self, port) -> None:
         try:
             fd = port.fileno()
-        except (AttributeError, NotImplementedError, ValueError, OSError,
-                serial.SerialException):
-            fd = None
+        except (AttributeError, OSError, ValueError):
+            fd = None          # loop://, socket://: io.UnsupportedOperation (OSError, ValueError)
         if fd is None:
             self._read_loop_generic(port)
         else:

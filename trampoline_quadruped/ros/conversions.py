@@ -52,15 +52,24 @@ def contacts_from_msg(msg: JointState) -> np.ndarray:
 
     :raises ValueError: when a leg is missing or a value is not finite.
     """
-    if len(msg.name) != len(msg.position):
+    return contacts_by_name(msg.name, msg.position)
+
+
+def contacts_by_name(names: Sequence[str], position: Sequence[float]) -> np.ndarray:
+    """
+    Foot contacts from a JointState's names and positions: bool (4,) in leg order.
+
+    :raises ValueError: on different lengths, a missing leg or a non-finite value.
+    """
+    if len(names) != len(position):
         raise ValueError('name and position lengths differ')
-    by_name = dict(zip(msg.name, msg.position))
+    by_name = dict(zip(names, position))
     out = np.zeros(4, dtype=bool)
     for i, leg in enumerate(LEGS):
-        if leg not in by_name:
+        v = by_name.get(leg)
+        if v is None:
             raise ValueError(f'leg {leg} missing from foot contacts')
-        v = by_name[leg]
-        if not np.isfinite(v):
+        if not math.isfinite(v):
             raise ValueError(f'non-finite contact value for {leg}')
         out[i] = v > 0.5
     return out
@@ -90,9 +99,6 @@ def imu_angular_velocity(msg) -> np.ndarray:
 
 
 # -- serialized (raw) messages: the control loop's fast path (see ros/cdr.py) -------------
-_LEG_INDEX = {leg: i for i, leg in enumerate(LEGS)}
-
-
 def imu_from_raw(buf) -> Tuple[int, tuple, tuple]:
     """
     Decode a serialized Imu: (stamp ns, orientation (x, y, z, w), angular velocity).
@@ -112,22 +118,7 @@ def contacts_from_raw(buf) -> Tuple[int, np.ndarray]:
     :raises ValueError: as :func:`contacts_from_msg`, or on a malformed message.
     """
     sec, nsec, names, position, _, _ = cdr.decode_joint_state(buf)
-    if len(names) != len(position):
-        raise ValueError('name and position lengths differ')
-    out = np.zeros(4, dtype=bool)
-    seen = 0
-    for name, v in zip(names, position):
-        i = _LEG_INDEX.get(name)
-        if i is None:
-            continue
-        if not math.isfinite(v):
-            raise ValueError(f'non-finite contact value for {name}')
-        out[i] = v > 0.5
-        seen |= 1 << i
-    if seen != 0b1111:
-        missing = [leg for i, leg in enumerate(LEGS) if not seen & (1 << i)]
-        raise ValueError(f'leg {missing[0]} missing from foot contacts')
-    return cdr.stamp_ns(sec, nsec), out
+    return cdr.stamp_ns(sec, nsec), contacts_by_name(names, position)
 
 
 def polygon_from_raw(buf) -> Tuple[int, str, np.ndarray]:

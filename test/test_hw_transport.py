@@ -1,0 +1,56 @@
+"""hw/transport.py: the reader thread on a tty (poll + VMIN) and on a port without a fd."""
+import os
+import pty
+import time
+import tty
+
+import pytest
+
+from trampoline_quadruped.hw.transport import SerialTransport
+
+
+def _wait(cond, timeout_s=3.0):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and not cond():
+        time.sleep(0.01)
+    return cond()
+
+
+def test_port_without_a_file_descriptor_uses_pyserials_reads():
+    got = []
+    t = SerialTransport('loop://', 115200, got.append).start()
+    try:
+        assert t.wait_connected(3.0)
+        assert t.write(b'hello')
+        assert _wait(lambda: b''.join(got) == b'hello')
+    finally:
+        t.close()
+    assert t.state == 'closed'
+
+
+def test_tty_reader_wakes_once_a_whole_frame_is_there_and_sees_the_device_go():
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    got = []
+    t = SerialTransport(os.ttyname(slave), 115200, got.append, min_read=5,
+                        backoff_min_s=0.05).start()
+    try:
+        assert t.wait_connected(3.0)
+        os.write(master, b'abc')
+        time.sleep(0.3)
+        assert got == []                    # VMIN 5: three bytes do not wake the reader
+        os.write(master, b'de')
+        assert _wait(lambda: got == [b'abcde'])
+        os.write(master, b'0123456789')
+        assert _wait(lambda: b''.join(got) == b'abcde0123456789')
+        os.close(master)                    # the device goes away
+        assert _wait(lambda: t.disconnects >= 1 and t.state != 'connected')
+        assert 'read failed' in t.last_error or 'cannot open' in t.last_error
+    finally:
+        t.close()
+        os.close(slave)
+
+
+def test_min_read_out_of_range_is_a_clear_error():
+    with pytest.raises(ValueError, match='min_read must be 1..255'):
+        SerialTransport('loop://', 115200, lambda d: None, min_read=0)
