@@ -5,7 +5,8 @@ SIGKILL costs at most the open segment (and that one keeps its flushed chunks).
 
 The ROS wheels' bootstrapper re-executes the interpreter with ``execve`` at start, which keeps
 the PID, so the Popen PID is the recorder's; the test waits until the recorder has matched
-the publisher (it is past start-up and has its signal handlers) before signalling.
+the publisher (it is past start-up and has its signal handlers, and its /diagnostics count a
+received sentinel message) before signalling.
 """
 import os
 import signal
@@ -13,6 +14,7 @@ import subprocess
 import sys
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 import pytest
 import rclpy
@@ -52,7 +54,23 @@ def publish_until_signal(ctx, proc, sig, seconds=2.6):
         assert proc.poll() is None, proc.stdout.read().decode()
         ex.spin_once(timeout_sec=0.05)
     assert pub.get_subscription_count() >= 1, 'recorder never subscribed'
-    time.sleep(0.3)  # matched on our side; let the recorder's side match too
+    # Matched on our side is not matched on the recorder's (DDS matches per side), and a
+    # volatile reader misses what is sent in between. Sentinels (linear.x = -1) until the
+    # recorder's /diagnostics count one received: the link is up both ways.
+    received = []
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith('mcap_recorder'):
+                received.extend(int(kv.value) for kv in st.values if kv.key == 'received')
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    while not any(received) and time.monotonic() < end:
+        assert proc.poll() is None, proc.stdout.read().decode()
+        msg = Twist()
+        msg.linear.x = -1.0
+        pub.publish(msg)
+        ex.spin_once(timeout_sec=0.005)
+    assert any(received), 'the recorder never reported a received message'
     n = 0
     stop_at = time.monotonic() + seconds
     while time.monotonic() < stop_at:
@@ -78,7 +96,7 @@ def recorded_values(paths):
     for p in paths:
         with AnyReader([p]) as r:
             values += [r.deserialize(raw, c.msgtype).linear.x for c, _, raw in r.messages()]
-    return values
+    return [v for v in values if v >= 0.0]  # without the sentinels
 
 
 @pytest.mark.parametrize('sig', [signal.SIGTERM, signal.SIGINT])

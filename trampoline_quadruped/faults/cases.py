@@ -548,7 +548,6 @@ def imu_stall(quick: bool, workdir: Path) -> Result:
             _wait_running(g, 1.5 if quick else 3.0)
             mux = g.nodes['foot_mux']
             drv = g.nodes['imu_driver']
-            n0 = drv.published
             dev.cmd('imu silent 1')
             t0 = time.monotonic()
             mux_s = _poll_until(g.latched, 5.0)
@@ -556,8 +555,13 @@ def imu_stall(quick: bool, workdir: Path) -> Result:
             check('imu stale' in mux.core.reason, mux.core.reason)
             msg = _error_naming(g, 'imu_driver', 'no IMU samples', int(t0 * 1e9))
             time.sleep(max(0.0, 0.5 - (time.monotonic() - t0)))
+            # Counted once the stall is confirmed (the ERROR above): samples still in the
+            # pty when the simulator fell silent must not pass for the stream resuming.
+            n_silent = drv.published
+            resume_ns = mux._now_ns()
             dev.cmd('imu silent 0')
-            resumed = _poll_until(lambda: drv.published > n0 + 20, 5.0)
+            resumed = _poll_until(lambda: drv.published > n_silent + 20
+                                  and (mux.last_rx_ns['imu'] or 0) > resume_ns, 5.0)
             check(resumed is not None, 'the IMU did not resume')
             _reset_and_check_running(g, mux)
     finally:
