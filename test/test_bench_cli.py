@@ -90,3 +90,30 @@ def test_the_lockstep_ceiling_combines_physics_and_the_bare_loop():
     ratios = bench._ratios(r)
     assert ratios['lockstep_ceiling_rtf'] == 5.0          # 1 / (1/6 + 1/30)
     assert ratios['lockstep_over_ceiling'] == 0.4
+
+
+def _hw(reason, since_ns):
+    return {'latches': 1, 'latch_reason': reason, 'latch_mono_ns': since_ns}
+
+
+def test_a_latch_is_the_simulators_only_when_the_device_itself_went_silent():
+    L = 10_000_000_000
+    stats = {'imu': {'gaps': [(L - 2_000_000, 36.0)]}, 'feet': {'gaps': []}}
+    imu = bench.latch_cause(_hw('imu stale (39 ms > 30 ms)', L), stats)
+    assert imu['latches_graph'] == 0 and 'simulated imu' in imu['latch_cause']
+    # the same gap an hour earlier, a gap too short, another input, no timing: the graph's
+    far = {'imu': {'gaps': [(L - 3_600_000_000_000, 36.0)]}}
+    short = {'imu': {'gaps': [(L - 2_000_000, 12.0)]}}
+    for result, st in ((_hw('imu stale (39 ms > 30 ms)', L), far),
+                       (_hw('imu stale (39 ms > 30 ms)', L), short),
+                       (_hw('gait stale (45 ms > 30 ms)', L), stats),
+                       (_hw('/foot_contacts stale (50 ms > 40 ms contacts_timeout)', L), stats),
+                       (_hw('imu stale (39 ms > 30 ms)', L), None),
+                       (_hw('imu stale (39 ms > 30 ms)', None), stats)):
+        cause = bench.latch_cause(result, st)
+        assert cause == {'latch_cause': 'graph', 'latches_graph': 1}, (result, st)
+    assert bench.latch_cause({'latches': 0, 'latch_reason': ''}, stats) == {
+        'latch_cause': None, 'latches_graph': 0}
+    feet = bench.latch_cause(_hw('/foot_contacts stale (50 ms > 40 ms contacts_timeout)', L),
+                             {'feet': {'gaps': [(L, 48.0)]}})
+    assert feet['latches_graph'] == 0 and 'feet' in feet['latch_cause']

@@ -65,3 +65,44 @@ def test_silent_imu_sends_nothing():
         assert imu.samples == 1
     finally:
         imu.close()
+
+
+def test_a_simulator_keeps_its_own_tick_gaps_and_an_unplug_is_not_one():
+    dev = ImuSimulator(200.0)
+    dev.replug()   # a pty, no thread: the ticks below are the only ones
+    try:
+        for t in (1.000, 1.005, 1.010, 1.048, 1.053):   # one 38 ms stall of its own
+            dev._note_tick(t)
+        assert abs(dev.max_tick_gap_s - 0.038) < 1e-9
+        assert [(t, round(g, 3)) for t, g in dev.tick_gaps] == [(1_048_000_000, 0.038)]
+        timing = dev.timing()
+        assert timing['max_tick_gap_ms'] == 38.0 and timing['gaps'] == [(1_048_000_000, 38.0)]
+        dev.unplug()
+        dev._note_tick(9.0)    # the first tick after a replug starts afresh
+        assert len(dev.tick_gaps) == 1
+    finally:
+        dev.close()
+
+
+def test_the_simulators_write_their_timing_on_exit(tmp_path):
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+    ports, stats = tmp_path / 'ports.yaml', tmp_path / 'stats.json'
+    proc = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.hw.simulators',
+                             '--ports-yaml', str(ports), '--stats-json', str(stats)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        assert 'ports in' in proc.stdout.readline()
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    got = json.loads(stats.read_text())
+    assert set(got) == {'imu', 'feet', 'bus'}
+    assert got['imu']['tick_hz'] == 200.0 and got['feet']['tick_hz'] == 1000.0
+    assert all(0.0 < d['max_tick_gap_ms'] < 1000.0 for d in got.values())

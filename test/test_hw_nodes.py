@@ -124,6 +124,31 @@ def test_imu_200hz_mounting_stamps_and_config(imu_graph):
     assert v['rejected_quat_norm'] == '0' and v['rejected_angle_mismatch'] == '0', v
 
 
+def test_imu_reader_wakes_once_a_burst_on_a_paced_line(ros_context):
+    # 115200 baud: the four frames of a burst come 0.95 ms apart, as on the real line
+    sim = ImuSimulator(200.0)
+    sim.baud = 115200.0
+    sim.start()
+    drv = ImuDriver(context=ros_context, parameter_overrides=[
+        Parameter('port', value=sim.path), Parameter('configure_device', value=False)])
+    g = Graph(ros_context, drv)
+    g.sub('/imu/data', Imu, SENSOR)
+    g.start()
+    try:
+        assert g.wait(lambda: drv.published >= 100, 5.0)
+        r0, n0 = drv.transport.reads, drv.published
+        assert g.wait(lambda: drv.published >= n0 + 200, 5.0)
+        reads = (drv.transport.reads - r0) / (drv.published - n0)
+        print(f'reads per sample {reads:.2f}')
+        assert reads < 1.5                      # frame by frame it is 4
+        assert drv.waiter.burst_reads > 150
+        # nothing lost: at most the burst the port opened in was incomplete
+        assert drv.parser.bad_checksum == 0 and drv.assembler.incomplete <= 1
+    finally:
+        g.stop()
+        sim.close()
+
+
 def test_imu_garbage_then_unplug_replug_reports_error_then_recovers(imu_graph):
     sim, g = imu_graph
     sim.garbage_every = 3

@@ -462,3 +462,87 @@ def test_parsers_resync_after_random_garbage(name, garbage, split):
 def test_parsers_ignore_non_bytes():
     for make in PARSERS:
         assert make().feed(None) == []
+
+
+def _tty_reader(bursts, fixed=False):
+    """
+    Model the IMU reader on a tty, byte by byte.
+
+    Bursts arrive one after another, the reader wakes once VMIN bytes wait (BurstWaiter's
+    answer) and reads them all. Returns, per sample, the burst it came from and the burst
+    being received when the reader got it, and the number of reads.
+    """
+    p, a, w = wit.Parser(), wit.BurstAssembler(), wit.BurstWaiter()
+    vmin, waiting, reads, got = wit.FRAME_LEN, bytearray(), 0, []
+    for k, burst in enumerate(bursts):
+        for byte in burst:
+            waiting.append(byte)
+            if len(waiting) < vmin:
+                continue
+            reads += 1
+            completions = []
+            for f in p.feed(bytes(waiting)):
+                done = a.completed
+                s = a.add(f, k)
+                completions.append(a.completed != done)
+                if s is not None:
+                    got.append((int(round(s.accel[0] / (16 * wit.G) * 32768)), k))
+            waiting.clear()
+            vmin = w.after_read(p, a, completions)
+            if fixed:
+                vmin = wit.FRAME_LEN            # the reader before BurstWaiter
+    return got, reads
+
+
+def _numbered_bursts(n):
+    return [wit.encode_frame(wit.ACC, [k, 0, 2048, 2500]) + wit.encode_frame(wit.GYRO, [0] * 4)
+            + wit.encode_frame(wit.ANGLE, [0] * 4)
+            + wit.encode_frame(wit.QUAT, [32767, 0, 0, 0]) for k in range(n)]
+
+
+def test_witmotion_reader_waits_for_whole_bursts_once_in_step():
+    got, reads = _tty_reader(_numbered_bursts(100))
+    assert [k for k, _ in got] == list(range(100))
+    assert all(own == at for own, at in got)          # no sample waited for the next burst
+    assert reads <= 100 + 3 * 3                       # 4 reads a burst only until in step
+
+
+def test_witmotion_reader_a_lost_byte_costs_at_most_one_late_sample():
+    bursts = _numbered_bursts(60)
+    bursts[20] = bursts[20][:30] + bursts[20][31:]    # one byte lost on the wire
+    got, reads = _tty_reader(bursts)
+    assert [k for k, _ in got] == [k for k in range(60) if k != 20]
+    late = [(own, at) for own, at in got if at != own]
+    assert len(late) <= 1 and all(at == own + 1 for own, at in late)
+    assert all(own == at for own, at in got if own >= 25)   # in step again after it
+    assert reads < 60 * 2
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 59), st.integers(0, 43), st.integers(1, 255)),
+                max_size=6))
+def test_witmotion_reader_in_bursts_loses_no_sample_frame_by_frame_reading_gets(edits):
+    bursts = [bytearray(b) for b in _numbered_bursts(60)]
+    for k, i, delta in edits:
+        bursts[k][i] = (bursts[k][i] + delta) & 0xFF       # corrupted bytes
+    bursts = [bytes(b) for b in bursts]
+    got, _ = _tty_reader(bursts)
+    p, a = wit.Parser(), wit.BurstAssembler()
+    every = [int(round(s.accel[0] / (16 * wit.G) * 32768)) for s in
+             (a.add(f, 0) for b in bursts for f in p.feed(b)) if s is not None]
+    assert [k for k, _ in got] == every
+    # a wrong guess costs one burst at most, only around a damaged burst
+    damaged = {k for k, _, _ in edits}
+    for own, at in got:
+        assert at == own or (at == own + 1 and {own, own + 1} & damaged), (own, at)
+
+
+def test_witmotion_reader_opened_mid_frame_gets_in_step():
+    bursts = _numbered_bursts(40)
+    bursts[0] = bursts[0][5:]                      # the port opened in the first frame
+    got, _ = _tty_reader(bursts)
+    assert [own for own, at in got if at != own] == []
+    assert len(got) == 39
+    # a fixed 11-byte wait stays 6 bytes out of step: every sample a burst late
+    old, _ = _tty_reader(bursts, fixed=True)
+    assert all(at == own + 1 for own, at in old)

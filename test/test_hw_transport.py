@@ -54,3 +54,33 @@ def test_tty_reader_wakes_once_a_whole_frame_is_there_and_sees_the_device_go():
 def test_min_read_out_of_range_is_a_clear_error():
     with pytest.raises(ValueError, match='min_read must be 1..255'):
         SerialTransport('loop://', 115200, lambda d: None, min_read=0)
+
+
+def test_a_driver_changes_the_wake_up_size_between_reads():
+    master, slave = pty.openpty()
+    tty.setraw(slave)
+    got = []
+    t = None
+
+    def on_data(data):
+        got.append(data)
+        t.set_min_read(8 if len(got) == 1 else 1)   # after the first read: wait for 8
+    t = SerialTransport(os.ttyname(slave), 115200, on_data, min_read=2).start()
+    try:
+        assert t.wait_connected(3.0)
+        os.write(master, b'ab')
+        assert _wait(lambda: got == [b'ab'])
+        assert t.status()['min_read'] == 8
+        os.write(master, b'cdefg')
+        time.sleep(0.3)
+        assert got == [b'ab']                 # 5 of 8 bytes: still waiting
+        os.write(master, b'hij')
+        assert _wait(lambda: got == [b'ab', b'cdefghij'])
+        os.write(master, b'k')                # back to 1: one byte wakes it
+        assert _wait(lambda: got[-1:] == [b'k'])
+        assert t.reads == 3 and t.status()['reads'] == 3
+        with pytest.raises(ValueError, match='min_read must be 1..255'):
+            t.set_min_read(256)
+    finally:
+        t.close()
+        os.close(slave)

@@ -342,48 +342,100 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
 # -- c: hardware path ----------------------------------------------------------------------
 def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress) -> dict:
     ports = tmp / f'ports-{layout}.yaml'
+    sim_stats = tmp / f'sims-{layout}.json'
     sims = _spawn([sys.executable, '-m', 'trampoline_quadruped.hw.simulators',
-                   '--ports-yaml', str(ports)], tmp / f'sims-{layout}.log')
+                   '--ports-yaml', str(ports), '--stats-json', str(sim_stats)],
+                  tmp / f'sims-{layout}.log')
     procs = [sims]
     try:
-        progress.wait(20.0, poll=ports.exists)
-        if not ports.exists():
-            return {'error': 'the device simulators did not start'}
-        time.sleep(0.5)
-        summary = tmp / f'hw-{layout}.json'
-        warm = 6.0
-        cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
-               'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
-               '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
-               '--quiet', '--summary-json', str(summary)]
-        if layout == 'separate':
-            cmd.append('--separate-processes')
-        graph = _spawn(cmd, tmp / f'hw-{layout}.log')
-        procs.insert(0, graph)
-        progress.wait(warm)
-        cpu, cpu_sims = CpuSampler(graph.pid), CpuSampler(sims.pid)
-        cpu.start()
-        cpu_sims.start()
-        progress.wait(seconds - 1.0, poll=lambda: graph.poll() is not None)
-        per_proc = cpu.stop()
-        sims_cpu = sum(cpu_sims.stop().values())
-        try:
-            graph.wait(seconds + 60.0)
-        except subprocess.TimeoutExpired:
-            return {'error': 'trampoline run --mode hardware did not finish'}
-        if not summary.exists():
-            return {'error': f'no summary (exit {graph.returncode}); log {tmp}'}
-        s = json.loads(summary.read_text())
-        ticks = int(s.get('samples') or 0)
-        late = int(s.get('late_ticks') or 0)
-        observer = per_proc.pop('trampoline run', 0.0) if layout == 'separate' else 0.0
-        return {'layout': layout, 'seconds': seconds, 'ticks': ticks, 'late_ticks': late,
-                'late_pct': round(100.0 * late / ticks, 3) if ticks else None,
-                'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
-                'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
-                'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}
+        out = _hardware_run(layout, seconds, tmp, progress, ports, sims, procs)
     finally:
         _stop(procs)
+    if 'error' not in out:
+        stats = json.loads(sim_stats.read_text()) if sim_stats.exists() else None
+        out.update(latch_cause(out, stats))
+        if stats:
+            # how starved the simulated devices were: their own longest silences
+            out['simulators_max_gap_ms'] = {k: v['max_tick_gap_ms'] for k, v in stats.items()}
+            out['simulators_gaps_over_20ms'] = {k: len(v['gaps']) for k, v in stats.items()}
+    return out
+
+
+#: the devices whose silence each kind of stale-input latch follows from
+_STALE_DEVICE = (('imu stale', 'imu'), ('/foot_contacts stale', 'feet'))
+
+
+def latch_cause(result: dict, sim_stats: Optional[dict]) -> dict:
+    """
+    Tell a latch the device simulators caused from one the graph caused.
+
+    A stale-input latch ("imu stale (39 ms > 30 ms)") at monotonic time L says nothing
+    reached the mux for that long. When the simulated device itself sent nothing for at
+    least half that time, ending in the last 50 ms before L (its own tick gap: its Python
+    thread waited for a core or the GIL), the stall was the simulator's: a real IMU or
+    foot-switch board streams on its own clock. Anything else (another reason, no matching
+    gap, no timing from the simulators) is the graph's.
+    """
+    reason = result.get('latch_reason') or ''
+    since = result.pop('latch_mono_ns', None)
+    if not result.get('latches'):
+        return {'latch_cause': None, 'latches_graph': 0}
+    found = None
+    for prefix, dev in _STALE_DEVICE:
+        if not reason.startswith(prefix) or not since or not sim_stats or dev not in sim_stats:
+            continue
+        try:
+            age_ms = float(reason.split('(', 1)[1].split(' ms', 1)[0])
+        except (IndexError, ValueError):
+            continue
+        for end_ns, gap_ms in sim_stats[dev].get('gaps', []):
+            if gap_ms >= 0.5 * age_ms and since - 50e6 <= end_ns <= since + 5e6:
+                found = (dev, gap_ms)
+    if found:
+        return {'latch_cause': f'simulator: the simulated {found[0]} sent nothing for '
+                               f'{found[1]:.0f} ms just before it', 'latches_graph': 0}
+    return {'latch_cause': 'graph', 'latches_graph': int(result['latches'])}
+
+
+def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, ports: Path,
+                  sims: subprocess.Popen, procs: list) -> dict:
+    progress.wait(20.0, poll=ports.exists)
+    if not ports.exists():
+        return {'error': 'the device simulators did not start'}
+    time.sleep(0.5)
+    summary = tmp / f'hw-{layout}.json'
+    warm = 6.0
+    cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
+           'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
+           '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
+           '--quiet', '--summary-json', str(summary)]
+    if layout == 'separate':
+        cmd.append('--separate-processes')
+    graph = _spawn(cmd, tmp / f'hw-{layout}.log')
+    procs.insert(0, graph)
+    progress.wait(warm)
+    cpu, cpu_sims = CpuSampler(graph.pid), CpuSampler(sims.pid)
+    cpu.start()
+    cpu_sims.start()
+    progress.wait(seconds - 1.0, poll=lambda: graph.poll() is not None)
+    per_proc = cpu.stop()
+    sims_cpu = sum(cpu_sims.stop().values())
+    try:
+        graph.wait(seconds + 60.0)
+    except subprocess.TimeoutExpired:
+        return {'error': 'trampoline run --mode hardware did not finish'}
+    if not summary.exists():
+        return {'error': f'no summary (exit {graph.returncode}); log {tmp}'}
+    s = json.loads(summary.read_text())
+    ticks = int(s.get('samples') or 0)
+    late = int(s.get('late_ticks') or 0)
+    observer = per_proc.pop('trampoline run', 0.0) if layout == 'separate' else 0.0
+    return {'layout': layout, 'seconds': seconds, 'ticks': ticks, 'late_ticks': late,
+            'late_pct': round(100.0 * late / ticks, 3) if ticks else None,
+            'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
+            'latch_mono_ns': s.get('safe_since_mono_ns'),
+            'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
+            'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}
 
 
 # -- d: the twin ---------------------------------------------------------------------------
@@ -670,8 +722,10 @@ def _print(r: dict) -> None:
         d = _get(r, 'hardware', layout)
         if d and 'error' not in d:
             print(f'  hardware {layout:8s} late {d["late_ticks"]}/{d["ticks"]} '
-                  f'latches {d["latches"]} graph CPU {d["cpu_graph_pct"]} % '
-                  f'(simulators {d["cpu_simulators_pct"]} %) {d["cpu_pct"]}')
+                  f'latches {d["latches"]} ({d.get("latch_reason") or "-"}; cause '
+                  f'{d.get("latch_cause") or "-"}) graph CPU {d["cpu_graph_pct"]} % '
+                  f'(simulators {d["cpu_simulators_pct"]} %, longest silence ms '
+                  f'{d.get("simulators_max_gap_ms")}) {d["cpu_pct"]}')
         elif d:
             print(f'  hardware {layout}: {d["error"]}')
     for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
@@ -692,6 +746,13 @@ def _print(r: dict) -> None:
     for key, t in r['targets'].items():
         mark = {True: 'met', False: 'NOT MET', None: 'not measured'}[t['met']]
         print(f'    {t["label"]:62s} {str(t["value"]):>8s} {t["target"]:>8s}  {mark}')
+
+
+def _latch_cell(d: dict) -> str:
+    if not d.get('latches'):
+        return str(d.get('latches', ''))
+    cause = d.get('latch_cause')
+    return f"{d['latches']} ({d.get('latch_reason')}" + (f'; {cause})' if cause else ')')
 
 
 def markdown(r: dict) -> str:
@@ -718,7 +779,7 @@ def markdown(r: dict) -> str:
         if d and 'error' not in d:
             procs = ', '.join(f'{k} {v}' for k, v in sorted(d['cpu_pct'].items()))
             out.append(f"| {layout} | {d['ticks']} | {d['late_ticks']} ({d['late_pct']} %) | "
-                       f"{d['latches']} | {d['cpu_graph_pct']} | {d['cpu_simulators_pct']} | "
+                       f"{_latch_cell(d)} | {d['cpu_graph_pct']} | {d['cpu_simulators_pct']} | "
                        + procs + ' |')
         elif d:
             out.append(f"| {layout} | {d['error']} | | | | | |")

@@ -14,7 +14,9 @@ import time
 
 def _devices(conn, seconds):
     from ..hw.simulators import ImuSimulator, ServoBusSimulator
-    imu = ImuSimulator(200.0).start()
+    imu = ImuSimulator(200.0)
+    imu.baud = 115200.0           # frame by frame, as the serial line delivers a burst
+    imu.start()
     imu.counter_in_gyro_z = True
     bus = ServoBusSimulator().start()
     writes = []

@@ -294,6 +294,7 @@ def _extra_in_process(nodes, t_wall0) -> dict:
     mux = nodes['foot_mux']
     extra.update(late_ticks=int(mux.assembler.counters['late_ticks']),
                  safe_stance=bool(mux.core.latched), safe_reason=mux.core.reason,
+                 safe_since_mono_ns=mux.core.latched_mono_ns,
                  mux_counters={**mux.assembler.counters, **mux.core.counters,
                                **mux.counters})
     return extra
@@ -455,6 +456,8 @@ def _run_processes(args, files: List[str]) -> int:
             # the reason, as in one process: foot_mux's ERROR message says it
             message = monitor.diag_value('foot_mux', '_message') or ''
             extra['safe_reason'] = message.split('SAFE STANCE: ', 1)[-1]
+            since = monitor.diag_value('foot_mux', 'latched_mono_ns')
+            extra['safe_since_mono_ns'] = int(float(since)) if since else None
         summary = _summarise(args, _series(args, monitor), extra)
         executor.shutdown()
         monitor.destroy_node()

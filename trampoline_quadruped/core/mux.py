@@ -11,6 +11,7 @@ the node publishes once per tick, when all three are in or at a deadline with th
 """
 from dataclasses import dataclass
 import math
+import time
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 import numpy as np
@@ -56,6 +57,9 @@ class FootMux:
         self.high = robot.workspace_high
         self.latched = False
         self.reason = ''
+        #: ``time.monotonic_ns()`` of the latch (None: not latched): the host's steady
+        #: clock, one for every process, so a latch can be set beside other timings
+        self.latched_mono_ns: Optional[int] = None
         self.counters = {'ticks': 0, 'clamped': 0, 'latches': 0, 'non_finite': 0,
                          'stale': 0, 'tilt': 0, 'resets': 0}
 
@@ -73,6 +77,7 @@ class FootMux:
         if not self.latched:
             self.latched = True
             self.reason = reason
+            self.latched_mono_ns = time.monotonic_ns()
             self.counters['latches'] += 1
 
     def reset(self) -> Tuple[bool, str]:
@@ -80,6 +85,7 @@ class FootMux:
         was, why = self.latched, self.reason
         self.latched = False
         self.reason = ''
+        self.latched_mono_ns = None
         self.counters['resets'] += 1
         return was, why
 

@@ -37,6 +37,11 @@ class PtyDevice:
     :param tick_hz: rate of ``on_tick(t_s)`` calls (0 = none).
     """
 
+    #: tick gaps longer than this are kept in :attr:`tick_gaps` (a fifth of the mux's 30 ms
+    #: ``stale_timeout`` below it)
+    GAP_REPORT_S = 0.02
+    MAX_GAPS_KEPT = 1000
+
     def __init__(self, name: str = 'dev', tick_hz: float = 0.0):
         self._dir = tempfile.mkdtemp(prefix='trampoline_sim_')
         self.path = os.path.join(self._dir, name)
@@ -49,6 +54,14 @@ class PtyDevice:
         self.bytes_written = 0
         self.bytes_dropped = 0
         self.plugged = False
+        #: the longest time [s] between two ``on_tick`` calls (this simulator's own stall:
+        #: a device thread that waited for a core or the GIL sends nothing meanwhile)
+        self.max_tick_gap_s = 0.0
+        #: (monotonic ns at the end, gap s) of each gap over :attr:`GAP_REPORT_S` (bounded)
+        self.tick_gaps: List[Tuple[int, float]] = []
+        self._last_tick: Optional[float] = None
+        #: (monotonic s due, bytes, called once written or None): writes spread in time
+        self._paced: List[Tuple[float, bytes, Optional[Callable[[], None]]]] = []
 
     # -- pty lifecycle ----------------------------------------------------------------------
     def start(self) -> 'PtyDevice':
@@ -87,6 +100,8 @@ class PtyDevice:
                 except OSError:
                     pass
             self._master = self._slave = None
+            self._last_tick = None   # no ticks while unplugged: not a stall
+            self._paced.clear()
             if os.path.lexists(self.path):
                 os.remove(self.path)
 
@@ -112,6 +127,23 @@ class PtyDevice:
         self.bytes_written += n
         self.bytes_dropped += len(data) - n
 
+    def _note_tick(self, now: float) -> None:
+        last, self._last_tick = self._last_tick, now
+        if last is None:
+            return
+        gap = now - last
+        if gap > self.max_tick_gap_s:
+            self.max_tick_gap_s = gap
+        if gap > self.GAP_REPORT_S and len(self.tick_gaps) < self.MAX_GAPS_KEPT:
+            self.tick_gaps.append((int(now * 1e9), gap))
+
+    def timing(self) -> Dict[str, object]:
+        """Report this simulator's own timing: its longest tick gap, the gaps over 20 ms."""
+        return {'tick_hz': 1.0 / self._tick_period if self._tick_period else 0.0,
+                'max_tick_gap_ms': round(self.max_tick_gap_s * 1e3, 2),
+                'gaps_over_ms': self.GAP_REPORT_S * 1e3,
+                'gaps': [(t, round(g * 1e3, 2)) for t, g in self.tick_gaps]}
+
     # -- hooks ----------------------------------------------------------------------------
     def on_plug(self) -> None:
         """Run after each (re)plug."""
@@ -122,6 +154,27 @@ class PtyDevice:
     def on_tick(self, t: float) -> None:
         """Periodic work at ``tick_hz`` (monotonic time ``t`` in s)."""
 
+    def write_paced(self, chunks: Sequence[bytes], spacing_s: float,
+                    done: Optional[Callable[[], None]] = None) -> None:
+        """
+        Write ``chunks`` one after another, ``spacing_s`` apart (the first now).
+
+        As a UART delivers a burst of frames; ``done()`` after the last one (from this
+        thread).
+        """
+        now = time.monotonic()
+        last = len(chunks) - 1
+        for k, chunk in enumerate(chunks):
+            self._paced.append((now + k * spacing_s, chunk, done if k == last else None))
+        self._flush_paced(now)
+
+    def _flush_paced(self, now: float) -> None:
+        while self._paced and self._paced[0][0] <= now:
+            _, chunk, done = self._paced.pop(0)
+            self.write(chunk)
+            if done is not None:
+                done()
+
     def _run(self) -> None:
         next_tick = time.monotonic()
         while not self._stop.is_set():
@@ -129,6 +182,8 @@ class PtyDevice:
             timeout = 0.01
             if self._tick_period:
                 timeout = max(0.0, min(timeout, next_tick - time.monotonic()))
+            if self._paced:
+                timeout = max(0.0, min(timeout, self._paced[0][0] - time.monotonic()))
             if fd is None:
                 time.sleep(timeout or 0.001)
             else:
@@ -143,10 +198,13 @@ class PtyDevice:
                         data = b''
                     if data:
                         self.on_rx(data)
+            if self._paced:
+                self._flush_paced(time.monotonic())
             if self._tick_period:
                 now = time.monotonic()
                 if now >= next_tick:
                     if self.plugged:
+                        self._note_tick(now)
                         self.on_tick(now)
                     next_tick += self._tick_period
                     if next_tick < now - 0.1:  # fell far behind (suspended): skip ahead
@@ -158,7 +216,9 @@ class ImuSimulator(PtyDevice):
     WitMotion IMU streaming bursts 0x51 0x52 0x53 0x59 at ``rate_hz``.
 
     Set :attr:`quat` (x, y, z, w), :attr:`gyro` (rad/s), :attr:`accel` (m/s^2), all in
-    the sensor frame. :attr:`sent` keeps (monotonic ns, sample index) of the last bursts;
+    the sensor frame; :attr:`baud` > 0 writes each burst frame by frame at that UART
+    speed, as a real serial line delivers it. :attr:`sent` keeps (monotonic ns when its
+    last byte was written, sample index) of the last bursts;
     :attr:`commands` the (register, value) config commands received. Faults:
     :attr:`silent` (no bursts, port still open: a stalled sensor) and :attr:`corrupt_rate`
     (each byte sent is replaced by a random one with this probability, seeded by
@@ -173,6 +233,9 @@ class ImuSimulator(PtyDevice):
         self.garbage_every = 0  # insert a garbage byte every N bursts (0 = never)
         self.counter_in_gyro_z = False  # raw gyro z = sample index (latency benchmarks)
         self.silent = False
+        #: the UART's speed [bit/s]: a burst is written frame by frame at this pace
+        #: (0 = the whole burst in one write)
+        self.baud = 0.0
         self.corrupt_rate = 0.0
         self.corrupt_seed = 0
         self.bytes_corrupted = 0
@@ -225,11 +288,24 @@ class ImuSimulator(PtyDevice):
             data = b'\x55\x13' + data
         if self.corrupt_rate > 0.0:
             data = self.corrupt(data)
-        self.write(data)
-        self.sent.append((time.monotonic_ns(), self.samples))
+        index = self.samples
+        self.samples += 1
+        if self.baud > 0:
+            # frame by frame at the UART's pace (10 bits a byte): a 115200 baud burst of
+            # four frames takes 3.8 ms on the wire, and a reader sees it in pieces
+            frames = [data[i:i + witmotion.FRAME_LEN]
+                      for i in range(0, len(data), witmotion.FRAME_LEN)]
+            self.write_paced(frames, witmotion.FRAME_LEN * 10.0 / self.baud,
+                             lambda: self._note_sent(index))
+        else:
+            self.write(data)
+            self._note_sent(index)
+
+    def _note_sent(self, index: int) -> None:
+        # when the burst's last byte went out (the sample is complete from then on)
+        self.sent.append((time.monotonic_ns(), index))
         if len(self.sent) > 5000:
             del self.sent[:1000]
-        self.samples += 1
 
 
 class FootSwitchSimulator(PtyDevice):
@@ -537,8 +613,15 @@ def main(argv=None) -> int:
                     help='replace each IMU byte by a random one with probability P (faults)')
     ap.add_argument('--feet-corrupt-every', type=int, default=0, metavar='N',
                     help='a bad CRC every N foot-switch frames (faults)')
+    ap.add_argument('--imu-baud', type=float, default=115200.0, metavar='B',
+                    help='write each IMU burst frame by frame at this UART speed (the '
+                    "imu_driver's baud in config/hardware.yaml; 0 = the whole burst at once)")
     ap.add_argument('--protocol', default='dynamixel2', choices=('dynamixel2', 'feetech_sts'),
                     help='servo bus protocol')
+    ap.add_argument('--stats-json', metavar='PATH',
+                    help="on exit, write each simulator's own timing here (its longest tick "
+                    'gap and the gaps over 20 ms, monotonic ns): a stall of the simulator, '
+                    'not of the graph, when the two are told apart')
     ap.add_argument('--control', action='store_true',
                     help='read fault commands from stdin, one a line (see control()); stop at '
                     'end of input')
@@ -549,9 +632,17 @@ def main(argv=None) -> int:
                ServoBusSimulator(protocol=args.protocol)]
     imu, feet, bus = devices
     imu.corrupt_rate = args.imu_corrupt
+    if args.imu_baud < 0:
+        ap.error('--imu-baud must be >= 0')
+    imu.baud = args.imu_baud
     feet.corrupt_every = args.feet_corrupt_every
     for dev in devices:
         dev.start()
+    # As the graph does (ros/spin.freeze_startup_objects): a full collection walking every
+    # object alive since start-up would stall all three device threads at once.
+    import gc
+    gc.collect()
+    gc.freeze()
     feet.pressed[:] = True
     write_ports_yaml(args.ports_yaml, imu, feet, bus)
     print(f'IMU {imu.path}, feet {feet.path}, servo bus {bus.path}; ports in '
@@ -570,6 +661,10 @@ def main(argv=None) -> int:
     stop.wait()
     for dev in devices:
         dev.close()
+    if args.stats_json:
+        import json
+        with open(args.stats_json, 'w') as f:
+            json.dump({'imu': imu.timing(), 'feet': feet.timing(), 'bus': bus.timing()}, f)
     return 0
 
 

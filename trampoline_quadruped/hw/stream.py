@@ -25,6 +25,11 @@ class StreamParser:
         """Forget any partial packet (e.g. after a reconnect)."""
         self._buf.clear()
 
+    @property
+    def pending(self) -> int:
+        """Bytes kept for a packet not complete yet."""
+        return len(self._buf)
+
     def _skip(self, n: int) -> None:
         del self._buf[:n]
         self.dropped_bytes += n

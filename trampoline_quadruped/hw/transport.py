@@ -13,7 +13,9 @@ port's file descriptor and reads whatever is there in one ``os.read``: no ``in_w
 ioctl, no per-byte ``read(1)``, no pyserial ``Timeout`` objects (measured: the old
 in_waiting/read loop was a tenth of a core per port at 1 kHz of frames). With
 ``min_read`` > 1 the tty's VMIN is set so that the kernel wakes the thread only once that
-many bytes are waiting (a whole frame), not once per byte or USB packet. Ports without a
+many bytes are waiting (a whole frame), not once per byte or USB packet; a driver may
+change it between reads (:meth:`SerialTransport.set_min_read`) to wait for the rest of a
+burst of frames. Ports without a
 file descriptor (``loop://``, ``socket://``) use pyserial's own reads.
 """
 import os
@@ -59,6 +61,7 @@ class SerialTransport:
         if not 1 <= int(min_read) <= 255:
             raise ValueError(f'{name}: min_read must be 1..255 bytes, got {min_read}')
         self.min_read = int(min_read)
+        self._vmin_applied: Optional[int] = None   # the VMIN the open tty has now
         self._wake_r, self._wake_w = os.pipe()   # close() wakes a reader blocked in poll()
         self.url = url
         self.baudrate = int(baudrate)
@@ -82,6 +85,7 @@ class SerialTransport:
         self.callback_errors = 0
         self.write_errors = 0
         self.bytes_in = 0
+        self.reads = 0
         self.bytes_out = 0
         self.connected_since = None
 
@@ -152,6 +156,7 @@ class SerialTransport:
         return {'state': self.state, 'port': self.url, 'baud': self.baudrate,
                 'connects': self.connects, 'disconnects': self.disconnects,
                 'open_failures': self.open_failures, 'bytes_in': self.bytes_in,
+                'reads': self.reads, 'min_read': self.min_read,
                 'bytes_out': self.bytes_out, 'write_errors': self.write_errors,
                 'callback_errors': self.callback_errors, 'last_error': self.last_error}
 
@@ -201,7 +206,19 @@ class SerialTransport:
             self._close_port()
             self._stop.wait(backoff)
 
+    def set_min_read(self, n: int) -> None:
+        """
+        Wake the reader once ``n`` bytes wait (1..255), from the next read on.
+
+        For a driver that knows how much its next complete message needs (call it from
+        ``on_data``): the reader thread applies it (tty VMIN) before it waits again.
+        """
+        if not 1 <= int(n) <= 255:
+            raise ValueError(f'{self.name}: min_read must be 1..255 bytes, got {n}')
+        self.min_read = int(n)
+
     def _deliver(self, data: bytes) -> None:
+        self.reads += 1
         self.bytes_in += len(data)
         try:
             self._on_data(data)
@@ -220,17 +237,20 @@ class SerialTransport:
             self._read_loop_fd(fd)
 
     def _set_vmin(self, fd: int) -> None:
-        if self.min_read <= 1:
-            return
+        want, fresh = self.min_read, self._vmin_applied is None
+        self._vmin_applied = want
+        if fresh and want <= 1:
+            return                        # a fresh port already wakes on every byte
         try:
             attrs = termios.tcgetattr(fd)
-            attrs[6][termios.VMIN] = self.min_read
+            attrs[6][termios.VMIN] = want
             attrs[6][termios.VTIME] = 0   # VTIME 0: poll() waits for VMIN bytes
             termios.tcsetattr(fd, termios.TCSANOW, attrs)
         except (termios.error, OSError):
             pass                          # not a tty: wake on every byte
 
     def _read_loop_fd(self, fd: int) -> None:
+        self._vmin_applied = None         # a fresh port: the tty's own VMIN
         self._set_vmin(fd)
         poller = select.poll()
         poller.register(fd, select.POLLIN | select.POLLERR | select.POLLHUP)
@@ -261,6 +281,8 @@ class SerialTransport:
                     return
             if data:
                 self._deliver(data)
+                if self.min_read != self._vmin_applied:
+                    self._set_vmin(fd)
 
     def _read_loop_generic(self, port) -> None:
         while not self._stop.is_set():

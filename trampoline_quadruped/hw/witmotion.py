@@ -203,6 +203,8 @@ class BurstAssembler:
         self.angle_tol_rad = angle_tol_rad
         self._have: Dict[int, Frame] = {}
         self.samples = 0
+        #: bursts completed, emitted or rejected (a frame that raised it ended a burst)
+        self.completed = 0
         self.incomplete = 0
         self.rejected_norm = 0
         self.rejected_angles = 0
@@ -235,6 +237,7 @@ class BurstAssembler:
         if not self.required <= self._have.keys():
             return None
         have, self._have = self._have, {}
+        self.completed += 1
         acc = have[ACC]
         o = have[self._orient]
         if self._orient == QUAT:
@@ -264,6 +267,71 @@ class BurstAssembler:
                 self.rejected_angles += 1
                 return None
         return q
+
+
+class BurstWaiter:
+    """
+    How many bytes the reader should wait for: a whole burst once the stream is in step.
+
+    The device sends its frames in bursts (0x51 0x52 0x53 0x59 at 200 Hz: four 11-byte
+    frames), and a sample is complete only with the burst's last frame. Waking the reader
+    per frame costs a thread wake-up and the GIL four times a sample. :meth:`after_read`
+    returns the tty wake-up size for the next read: the rest of the burst once its length
+    is known (frames from one completed burst to the next, the same twice in a row, no bad
+    checksum, resync or incomplete burst between): a whole burst right after one; else
+    the rest of the frame begun, or one frame. Waiting for the rest of the frame matters:
+    a reader that waits for a fixed 11 bytes after opening the port mid-frame stays that
+    many bytes out of step for good, and sees every burst's last frame only when the next
+    burst begins (a sample period late). A wrong guess (a byte lost on the wire while
+    waiting for a whole burst) costs one late sample, then the reader goes frame by frame
+    until two clean bursts agree again.
+    """
+
+    MAX_WAIT = 255  # tty VMIN
+
+    def __init__(self):
+        self.reset()
+        #: reads that waited for a whole burst (diagnostics)
+        self.burst_reads = 0
+
+    def reset(self) -> None:
+        """Back to frame by frame (a reconnect)."""
+        self._frames = 0              # frames since the last completed burst
+        self._clean = False           # no error since it
+        self._last: Optional[int] = None   # frames between the two latest clean bursts
+        self._agreed: Optional[int] = None
+        self._errors = None
+
+    def after_read(self, parser: 'Parser', assembler: 'BurstAssembler',
+                   completions: List[bool]) -> int:
+        """
+        Account for one read; return the bytes to wait for next.
+
+        ``completions`` has one flag per frame parsed: did it complete a burst.
+        """
+        errors = (parser.bad_checksum, parser.resyncs, assembler.incomplete)
+        if errors != self._errors:
+            self._errors = errors
+            self._clean = False
+            self._last = self._agreed = None
+        for done in completions:
+            self._frames += 1
+            if done:
+                if self._clean:
+                    self._agreed = self._frames if self._frames == self._last else None
+                    self._last = self._frames
+                self._frames, self._clean = 0, True
+        pending = parser.pending
+        if self._agreed and self._clean and self._frames < self._agreed:
+            # in step: the rest of this burst (a whole one right after its last frame)
+            need = (self._agreed - self._frames) * FRAME_LEN - pending
+            if need > 0:
+                if self._frames == 0 and pending == 0:
+                    self.burst_reads += 1
+                return min(self.MAX_WAIT, need)
+        # the rest of the frame begun, so that a reader out of step with the frames does
+        # not stay a frame behind (with a fixed frame-sized wait it would, for good)
+        return FRAME_LEN - pending if 0 < pending < FRAME_LEN else FRAME_LEN
 
 
 def command(register: int, value: int) -> bytes:

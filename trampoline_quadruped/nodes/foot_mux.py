@@ -349,6 +349,7 @@ class FootMux(Node):
         values.update(self.core.counters)
         values.update({f'assembler_{k}': v for k, v in self.assembler.counters.items()})
         values['latched'] = self.core.latched
+        values['latched_mono_ns'] = self.core.latched_mono_ns or 0
         values['max_stall_ms'] = round(self.max_stall_ms, 1)
         # Here, at the diagnostics rate: count_publishers asks the graph (not per tick).
         self.foot_positions_publishers = self.count_publishers(FOOT_POSITIONS)

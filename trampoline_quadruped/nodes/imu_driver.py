@@ -25,7 +25,9 @@ class ImuDriver(Node):
     Serial IMU driver.
 
     Bytes from the transport thread go through the WitMotion parser and burst assembler
-    (which drops, and counts, a quaternion that fails its norm or 0x53 check); each
+    (which drops, and counts, a quaternion that fails its norm or 0x53 check); once the
+    stream is in step the reader wakes once a burst, not once a frame
+    (:class:`~..hw.witmotion.BurstWaiter`); each
     complete sample is rotated by the mounting rotation into ``imu_link`` and
     published at once from that thread, stamped with the node clock when its last frame
     arrived.
@@ -38,6 +40,7 @@ class ImuDriver(Node):
         self._lock = threading.Lock()
         self.parser = witmotion.Parser()
         self.assembler = witmotion.BurstAssembler(p['orientation_source'])
+        self.waiter = witmotion.BurstWaiter()
         self.mounting = witmotion.Mounting(p['mount_roll'], p['mount_pitch'], p['mount_yaw'])
         if p['configure_device']:
             # Validate before the port opens: a bad rate is a clear start-up error.
@@ -65,6 +68,8 @@ class ImuDriver(Node):
         with self._lock:
             self.parser.reset()
             self.assembler.reset()
+            self.waiter.reset()
+        self.transport.set_min_read(witmotion.FRAME_LEN)
         p = self.params.values
         if p['configure_device']:
             for cmd in witmotion.configure_commands(p['device_rate'], p['device_baud'] or None,
@@ -76,8 +81,14 @@ class ImuDriver(Node):
         now_ns = self.get_clock().now().nanoseconds
         with self._lock:
             frames = self.parser.feed(data)
-            samples = [s for s in (self.assembler.add(f, now_ns) for f in frames)
-                       if s is not None]
+            samples, completions = [], []
+            for f in frames:
+                done = self.assembler.completed
+                s = self.assembler.add(f, now_ns)
+                completions.append(self.assembler.completed != done)
+                if s is not None:
+                    samples.append(s)
+            wait = self.waiter.after_read(self.parser, self.assembler, completions)
             # Several bursts in one read (USB batching, a late thread): the earlier ones
             # are back-dated by the nominal period; stamps always strictly increase.
             period_ns = int(1e9 / self.params.values['device_rate'])
@@ -87,6 +98,8 @@ class ImuDriver(Node):
                 t = max(t, self._last_stamp_ns + 1000)
                 self._last_stamp_ns = t
                 stamps.append(t)
+        if wait != self.transport.min_read:
+            self.transport.set_min_read(wait)
         for s, t in zip(samples, stamps):
             self._publish(self.mounting.apply(s), t)
 
@@ -111,7 +124,8 @@ class ImuDriver(Node):
         values.update(self.parser.stats())
         # incomplete_bursts, rejected_quat_norm, rejected_angle_mismatch, angle_checked
         values.update(self.assembler.stats())
-        values.update({'samples': self.published, 'rate_hz': self.rate_hz})
+        values.update({'samples': self.published, 'rate_hz': self.rate_hz,
+                       'burst_reads': self.waiter.burst_reads})
         if not self.transport.connected:
             return ERROR, f'port down: {self.transport.last_error or "connecting"}', values
         last = self._last_sample_mono
