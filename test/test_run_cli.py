@@ -44,6 +44,22 @@ def test_sim_run_in_one_process_records_and_summarises(tmp_path):
         assert topic in info.stdout
 
 
+def test_sim_run_records_into_a_new_bag_directory_and_reads_that_bag(tmp_path):
+    # `--record bags/` (a directory that need not exist): a rosbag2_<date> bag inside it,
+    # and the summary and the plot are made from that bag (they read bags/ itself before)
+    summary = tmp_path / 'd.json'
+    r = _run(['run', '--mode', 'sim', '--params', HOPPING, '--duration', '2', '--quiet',
+              '--record', str(tmp_path / 'bags') + '/', '--summary-json', str(summary),
+              '--plot', str(tmp_path / 'd.png')])
+    assert r.returncode == 0, r.stdout + r.stderr
+    bags = list((tmp_path / 'bags').glob('rosbag2_*'))
+    assert len(bags) == 1 and list(bags[0].glob('*.mcap')), bags
+    assert (bags[0] / 'metadata.yaml').is_file()
+    assert f'bag: {bags[0]}' in r.stdout
+    assert json.loads(summary.read_text())['samples'] >= 380
+    assert (tmp_path / 'd.png').is_file()
+
+
 def test_sim_run_separate_processes_exchange_messages(tmp_path):
     summary = tmp_path / 's.json'
     # 5 s: the bridge's missed ticks come on its 1 Hz /diagnostics; a 2 s run on a fast

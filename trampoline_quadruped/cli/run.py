@@ -85,6 +85,13 @@ def _check_args(args) -> List[str]:
         raise ValueError(f'--duration must be a positive number of seconds, got {args.duration}')
     if args.plot and not args.record:
         raise ValueError('--plot needs --record (the plot is made from the bag)')
+    if args.record:
+        # ``dir/`` (or an existing directory) means a new rosbag2_<date> bag inside it:
+        # name it here, so the recorder writes and the summary reads the same bag.
+        from ..recording.writer import resolve_output
+        path, is_dir = resolve_output(args.record)
+        if is_dir:
+            args.record = str(path)
     from ..ros import realtime
     if args.rt_priority is not None:
         realtime.check_priority(args.rt_priority)
