@@ -209,6 +209,18 @@ def test_foot_contacts_contract_and_debounce(feet_graph):
           'ms')
 
 
+def test_foot_switch_reader_wakes_about_once_a_debounce(feet_graph):
+    sim, g = feet_graph                       # 1 kHz frames, debounce 10 ms, nothing moves
+    drv = g.driver
+    assert g.wait(lambda: drv.parser.frames > 200, 4.0)
+    r0, f0 = drv.transport.reads, drv.parser.frames
+    assert g.wait(lambda: drv.parser.frames > f0 + 500, 4.0)
+    per_frame = (drv.transport.reads - r0) / (drv.parser.frames - f0)
+    print(f'foot-switch reads per frame {per_frame:.3f}')
+    assert per_frame < 0.3                    # once a frame before (1.0); ideal 0.1
+    assert drv.parser.bad_crc == 0 and drv.parser.lost_frames == 0
+
+
 def test_foot_switch_corrupt_frames_and_unplug(feet_graph):
     sim, g = feet_graph
     sim.corrupt_every = 7

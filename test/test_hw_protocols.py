@@ -546,3 +546,61 @@ def test_witmotion_reader_opened_mid_frame_gets_in_step():
     # a fixed 11-byte wait stays 6 bytes out of step: every sample a burst late
     old, _ = _tty_reader(bursts, fixed=True)
     assert all(at == own + 1 for own, at in old)
+
+
+def _switch_reader(raws, debounce_s=0.005, wait=True, period_ns=1_000_000):
+    """
+    Model the foot-switch reader on a tty, byte by byte, as foot_switch_driver plans it.
+
+    One frame a millisecond; the reader wakes once the bytes it asked for wait (the frames
+    ``Debouncer.frames_to_wait`` allows, or one frame with ``wait=False``). Returns the
+    (frame index of each debounced change, frame index of the read that saw it) and the
+    number of reads.
+    """
+    p, d = fsp.Parser(), fsp.Debouncer(debounce_s)
+    board_ns, want, waiting, reads, seen, k = 0, fsp.FRAME_LEN, bytearray(), 0, [], 0
+    for i, raw in enumerate(raws):
+        for byte in fsp.encode(i % 256, raw):
+            waiting.append(byte)
+            if len(waiting) < want:
+                continue
+            reads += 1
+            for f in p.feed(bytes(waiting)):
+                if f.repeated:
+                    continue
+                if f.advance is not None:
+                    board_ns += f.advance * period_ns
+                if d.update(f.pressed, board_ns):
+                    seen.append((k, i))
+                k += 1
+            waiting.clear()
+            frames = d.frames_to_wait(board_ns, period_ns) if wait else 1
+            want = max(1, min(51, frames) * fsp.FRAME_LEN - p.pending)
+    return seen, reads
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.integers(1, 12)), min_size=1, max_size=40),
+       st.sampled_from([0.0, 0.001, 0.005, 0.010]))
+def test_foot_switch_reader_sleeping_between_changes_sees_each_at_its_frame(runs, debounce):
+    # runs of raw readings: switch i held for n frames, then toggled (bounces when short)
+    raws, state = [], [False] * 4
+    for switch, n in runs:
+        state = list(state)
+        state[switch] = not state[switch]
+        raws += [tuple(state)] * n
+    raws += [tuple(state)] * 20
+    each, each_reads = _switch_reader(raws, debounce, wait=False)
+    sleepy, reads = _switch_reader(raws, debounce)
+    assert [c for c, _ in sleepy] == [c for c, _ in each]     # the same changes
+    assert all(at == c for c, at in sleepy)                  # each seen at its own frame
+    assert all(at == c for c, at in each)
+    assert reads <= each_reads
+
+
+def test_foot_switch_reader_wakes_once_a_debounce_when_nothing_changes():
+    raws = [(True, True, False, False)] * 1000
+    _, reads = _switch_reader(raws, 0.005)
+    assert 195 <= reads <= 205                     # 1000 frames, a read every 5
+    _, reads = _switch_reader(raws, 0.0)
+    assert reads == 1000

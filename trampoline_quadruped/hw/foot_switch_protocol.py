@@ -174,6 +174,28 @@ class Debouncer:
         self._since: List[Optional[int]] = [None] * N_SWITCHES
         self.changes = 0
 
+    def next_change_ns(self) -> Optional[int]:
+        """Return the earliest time a pending change can complete, or None."""
+        pending = [t for t in self._since if t is not None]
+        return min(pending) + self.debounce_ns if pending else None
+
+    def frames_to_wait(self, t_ns: int, period_ns: int) -> int:
+        """
+        Count the frames a reader may sleep after the reading at ``t_ns``, seeing no change late.
+
+        A change can complete no earlier than ``debounce`` after the first reading that
+        differs: with nothing pending, that is one debounce past the next frame, so a
+        reader waking every ``debounce / period`` frames still sees it begin in time; with
+        a change pending, the frame at which it completes. Never less than one frame
+        (``debounce 0``: every frame).
+        """
+        if period_ns <= 0:
+            return 1
+        deadline = self.next_change_ns()
+        if deadline is None:
+            return max(1, self.debounce_ns // period_ns)
+        return max(1, -(-(deadline - t_ns) // period_ns))
+
     def update(self, raw, t_ns: int) -> bool:
         """
         Feed one raw reading (bool (4,)) taken at ``t_ns``.

@@ -26,10 +26,14 @@ class FootSwitchDriver(Node):
     Foot-switch driver.
 
     Frames are debounced on the board's clock (sequence number / ``board_rate``), so USB
-    batching does not shorten the debounce. A debounced change is published at once from
-    the reader thread; a steady-clock timer republishes the state at ``publish_rate``
-    while the board is live. Live means: a frame within ``stale_timeout`` and a frame whose
-    sequence counter advanced within ``freeze_timeout``. A frame whose counter did not
+    batching does not shorten the debounce. The reader sleeps until the next frame that
+    can complete a change (``Debouncer.frames_to_wait``: a debounce's worth of frames
+    while none is pending), so it wakes about 200 times a second at 1 kHz and 5 ms, and
+    sees every change at the frame it completes, as reading each frame would. A debounced
+    change is published at once from the reader thread; a steady-clock timer republishes
+    the state at ``publish_rate`` while the board is live. Live means: a frame within
+    ``stale_timeout`` and a frame whose sequence counter advanced within
+    ``freeze_timeout``. A frame whose counter did not
     advance (the same again, or replayed from just before) carries no new reading: it is
     counted (``repeated_frames``) and dropped, so a frozen board that resends its last
     frame, or cycles through its last few, is told from a still robot. While
@@ -76,6 +80,7 @@ class FootSwitchDriver(Node):
             self.debouncer = fsp.Debouncer(new['debounce'], state)
 
     def _on_connect(self) -> None:
+        self.transport.set_min_read(fsp.FRAME_LEN)
         with self._lock:
             self.parser.reset()
 
@@ -96,6 +101,12 @@ class FootSwitchDriver(Node):
             if frames:
                 self._last_frame_mono = now
             state = self.debouncer.state.copy()
+            # Sleep until the next frame that can complete a change (a debounce's worth
+            # when none is pending), not once a frame: no change is seen later for it.
+            wait = self.debouncer.frames_to_wait(self._board_ns, period_ns)
+            want = max(1, min(255 // fsp.FRAME_LEN, wait) * fsp.FRAME_LEN - self.parser.pending)
+        if want != self.transport.min_read:
+            self.transport.set_min_read(want)
         if changed:
             self.last_publish_mono = now
             self._publish(state)
