@@ -111,7 +111,13 @@ def test_a_latch_is_the_simulators_only_when_the_device_itself_went_silent():
                        (_hw('imu stale (39 ms > 30 ms)', L), None),
                        (_hw('imu stale (39 ms > 30 ms)', None), stats)):
         cause = bench.latch_cause(result, st)
-        assert cause == {'latch_cause': 'graph', 'latches_graph': 1}, (result, st)
+        assert cause['latch_cause'].startswith('graph') and cause['latches_graph'] == 1, (
+            result, st, cause)
+    # the evidence is kept: the simulators' gaps within a second of the latch
+    assert bench.latch_cause(_hw('imu stale (39 ms > 30 ms)', L), short)[
+        'simulator_gaps_near_latch'] == {'imu': [(-2.0, 12.0)]}
+    assert 'no latch time' in bench.latch_cause(_hw('imu stale (39 ms > 30 ms)', None),
+                                                stats)['latch_cause']
     assert bench.latch_cause({'latches': 0, 'latch_reason': ''}, stats) == {
         'latch_cause': None, 'latches_graph': 0}
     feet = bench.latch_cause(_hw('/foot_contacts stale (50 ms > 40 ms contacts_timeout)', L),

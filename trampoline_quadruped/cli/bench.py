@@ -377,10 +377,14 @@ def latch_cause(result: dict, sim_stats: Optional[dict]) -> dict:
     gap, no timing from the simulators) is the graph's.
     """
     reason = result.get('latch_reason') or ''
-    since = result.pop('latch_mono_ns', None)
+    since = result.get('latch_mono_ns')
     if not result.get('latches'):
         return {'latch_cause': None, 'latches_graph': 0}
     found = None
+    near = {}   # the simulators' gaps within 1 s of the latch: (end - latch ms, gap ms)
+    if since and sim_stats:
+        near = {dev: [(round((end - since) * 1e-6, 1), gap) for end, gap in st.get('gaps', [])
+                      if abs(end - since) < 1e9] for dev, st in sim_stats.items()}
     for prefix, dev in _STALE_DEVICE:
         if not reason.startswith(prefix) or not since or not sim_stats or dev not in sim_stats:
             continue
@@ -393,8 +397,10 @@ def latch_cause(result: dict, sim_stats: Optional[dict]) -> dict:
                 found = (dev, gap_ms)
     if found:
         return {'latch_cause': f'simulator: the simulated {found[0]} sent nothing for '
-                               f'{found[1]:.0f} ms just before it', 'latches_graph': 0}
-    return {'latch_cause': 'graph', 'latches_graph': int(result['latches'])}
+                               f'{found[1]:.0f} ms just before it', 'latches_graph': 0,
+                'simulator_gaps_near_latch': near}
+    return {'latch_cause': 'graph' if since else 'graph (no latch time reported)',
+            'latches_graph': int(result['latches']), 'simulator_gaps_near_latch': near}
 
 
 def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, ports: Path,
