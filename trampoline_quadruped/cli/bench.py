@@ -40,9 +40,9 @@ SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
 CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
 #: seconds per measurement: (quick, full)
 SECONDS = {
-    'latency': (4.0, 20.0), 'hardware': (10.0, 60.0), 'lockstep': (8.0, 20.0),
-    'realtime': (8.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
-    'recorder': (3.0, 10.0),
+    'latency': (3.0, 20.0), 'hardware': (8.0, 60.0), 'lockstep': (6.0, 20.0),
+    'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
+    'recorder': (2.0, 10.0),
 }
 RECORDER_RATES_HZ = (200.0, 400.0, 800.0, 1600.0)
 #: the issue's targets on a 2-core machine: name -> (description, comparison, value)
@@ -573,9 +573,12 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                 qos = QoSProfile(depth=5000, reliability=prof.reliability,
                                  durability=prof.durability)
                 pubs.append((node.create_publisher(cls, topic, qos), _sample(cls)))
+            # the topics published here only: without tf2_msgs (the PyPI wheels) nothing
+            # subscribes /tf, and waiting for it cost 30 s a rate
+            names = [p.topic_name for p, _ in pubs]
             end = time.monotonic() + 30.0
             while time.monotonic() < end and not all(
-                    node.count_subscribers(t) > 0 for t in contract.CONTRACT):
+                    node.count_subscribers(t) > 0 for t in names):
                 progress.show(f'recorder: waiting for it to subscribe ({rate:.0f} Hz)')
                 time.sleep(0.1)
             time.sleep(1.0)
@@ -591,7 +594,6 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                 if k % int(rate) == 0:
                     progress.show(f'recorder: {rate * len(pubs):.0f} msg/s')
             achieved = n * len(pubs) / (time.monotonic() - t0)
-            names = [p.topic_name for p, _ in pubs]
             time.sleep(1.0)
         finally:
             node.destroy_node()
