@@ -9,7 +9,7 @@ from trampoline_quadruped.core.robot import load_robot_config
 from trampoline_quadruped.core.robot_state import JointTransforms, parse_urdf, rpy_quat
 from trampoline_quadruped.recording.cdr import (CdrReader, CdrWriter, decode_imu_orientation,
                                                 decode_joint_state, decode_odometry_pose,
-                                                tf_first_stamp_ns, TfEncoder)
+                                                joint_positions, tf_first_stamp_ns, TfEncoder)
 from trampoline_quadruped.recording.msgdefs import MessageDefinitionCache
 from trampoline_quadruped.recording.tf_messages import TF_TYPE, TfBuilder
 from trampoline_quadruped.sim.urdf import joint_names, robot_urdf
@@ -189,8 +189,12 @@ def test_builder_rejects_bad_joint_states():
         builder.joint_message(_joint_state_cdr(1, joint_names(), [0.0] * 11 + [math.inf]))
     with pytest.raises(ValueError, match='encapsulation'):
         builder.joint_message(b'\x07\x07\x00\x00' + good[4:])
+    positions_only = CdrWriter().stamp(1).string('').strings(['LF_HAA', 'LF_HFE']) \
+        .float64_sequence([0.1, 0.2])
+    with pytest.raises(ValueError, match='truncated'):   # no velocity, effort sequences
+        builder.joint_message(positions_only.getvalue())
     bad_len = CdrWriter().stamp(1).string('').strings(['LF_HAA', 'LF_HFE']) \
-        .float64_sequence([0.1]).getvalue()
+        .float64_sequence([0.1]).float64_sequence([]).float64_sequence([]).getvalue()
     with pytest.raises(ValueError, match='2 names but 1 positions'):
         builder.joint_message(bad_len)
     huge = CdrWriter().stamp(1).string('').uint32(10 ** 9).getvalue()
@@ -203,8 +207,8 @@ def test_decoders_read_rclpy_bytes():
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Imu
-    stamp, names, pos = decode_joint_state(_joint_state_cdr(7_000_000_001, ['a', 'b'],
-                                                            [1.5, -2.0]))
+    stamp, names, pos = joint_positions(decode_joint_state(
+        _joint_state_cdr(7_000_000_001, ['a', 'b'], [1.5, -2.0])))
     assert (stamp, names, pos) == (7_000_000_001, ('a', 'b'), (1.5, -2.0))
     imu = Imu()
     imu.header.stamp.sec, imu.header.frame_id = 3, 'imu_link'
@@ -237,7 +241,8 @@ def test_joint_state_decoder_fast_path_equals_full_decode():
         for k in range(3):
             pos = [float(v) for v in rng.normal(size=len(names))]
             data = _joint_state_cdr(1_000_000_000 * k + 7, names, pos)
-            assert dec.decode(data) == decode_joint_state(data) == (
+            assert dec.decode(data) == decode_joint_state(data)
+            assert joint_positions(dec.decode(data)) == (
                 1_000_000_000 * k + 7, tuple(names), tuple(pos))
     data = _joint_state_cdr(5, ['a', 'b'], [1.0, 2.0])
     dec.decode(data)

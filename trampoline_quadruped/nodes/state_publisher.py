@@ -32,7 +32,8 @@ from std_msgs.msg import String
 from ..core.attitude import quat_to_rpy
 from ..core.legs import FORE, HIND, LEGS
 from ..core.robot import load_robot_config
-from ..recording.cdr import decode_imu_orientation, JointStateDecoder, StampedTemplate
+from ..recording.cdr import (decode_imu_orientation, joint_positions, JointStateDecoder,
+                             StampedTemplate)
 from ..ros import diagnostics as diag
 from ..ros import qos
 from ..ros.params import ParamBinding
@@ -193,7 +194,7 @@ class StatePublisher(Node):
         if self._n_contacts % self._divider:
             return
         try:
-            stamp, names, positions = self._contacts_decoder.decode(data)
+            stamp, names, positions = joint_positions(self._contacts_decoder.decode(data))
             out = on_ground_cdr(stamp, names, positions)
         except ValueError as exc:
             self._reject('/foot_contacts', exc)

@@ -7,7 +7,7 @@ field is a ``std_msgs/Header``, its ``builtin_interfaces/Time stamp`` (``int32 s
 ``uint32 nanosec``) sits at bytes 4..12, aligned from the end of the encapsulation header.
 """
 import struct
-from typing import Callable, Optional, Tuple
+from typing import Callable, List, Optional, Tuple
 
 _LE = struct.Struct('<iI')
 _BE = struct.Struct('>iI')
@@ -44,6 +44,11 @@ def header_stamp_ns(data: bytes) -> Optional[int]:
 # terminating NUL, the bytes, the NUL; a sequence is a uint32 count, then the elements.
 ENCAPSULATION_LE = b'\x00\x01\x00\x00'
 _STRUCTS = {}
+
+
+def align_pad(offset: int, align: int) -> int:
+    """Return the padding that brings ``offset`` (counted after the encapsulation) to ``align``."""
+    return (-offset) % align
 
 
 def _struct(fmt: str) -> struct.Struct:
@@ -235,64 +240,88 @@ class StampedTemplate:
         return self._struct.pack(ENCAPSULATION_LE, sec, nsec, self._head, *values, self._tail)
 
 
+def decode_joint_state(buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
+    """
+    Return (sec, nanosec, names, position, velocity, effort) of a serialized JointState.
+
+    :raises ValueError: on a malformed buffer.
+    """
+    r = CdrReader(buf)
+    sec, nsec = r.stamp()
+    r.string()
+    names = list(r.strings())
+    return (sec, nsec, names, r.float64_sequence(), r.float64_sequence(),
+            r.float64_sequence())
+
+
 class JointStateDecoder:
     """
-    :func:`decode_joint_state` with a fast path for a publisher that repeats itself.
+    :func:`decode_joint_state` with a fast path for a publisher that repeats its layout.
 
-    The bytes between the stamp and the positions (frame_id, names) of the last message are
-    kept; a message with the same bytes there (the usual case: the same joints every tick)
-    is read with one precompiled ``struct``. Anything else takes the full decoder.
+    The whole layout of the last message is kept (frame_id and names as bytes, the three
+    array lengths, the total size); a message of the same size with the same bytes up to the
+    positions and the same three lengths is read with one precompiled ``struct``. Anything
+    else takes the full decoder (same results, same errors), which learns the new layout.
+    The names list of the fast path is the same object each time: do not change it.
     """
 
     def __init__(self):
-        self._key: Optional[bytes] = None
-        self._names: Tuple[str, ...] = ()
-        self._pos_struct: Optional[struct.Struct] = None
-        self._pos_off = 0
+        self._key = b''
+        self._size = 0
+        self._off = 0
+        self._body: Optional[struct.Struct] = None
+        self._counts: Tuple[int, int, int] = (0, 0, 0)
+        self._names: List[str] = []
 
-    def decode(self, data: bytes) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:
-        """Return ``(stamp ns, names, positions)``; ValueError as :func:`decode_joint_state`."""
+    def decode(self, buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
         key = self._key
-        if key is not None and data[:2] == b'\x00\x01' \
-                and len(data) >= self._pos_off + self._pos_struct.size \
-                and data[12:12 + len(key)] == key:
-            sec, nsec = _LE.unpack_from(data, 4)
-            values = self._pos_struct.unpack_from(data, self._pos_off)
-            if values[0] == len(self._names) and nsec < 1_000_000_000:
-                return sec * 1_000_000_000 + nsec, self._names, values[1:]
-        r = CdrReader(data)
-        stamp = r.stamp_ns()
+        if (key and len(buf) == self._size and buf[0] == 0 and buf[1] == 1
+                and buf[12:12 + len(key)] == key):
+            sec, nsec = _LE.unpack_from(buf, 4)
+            v = self._body.unpack_from(buf, self._off)
+            n0, n1, n2 = self._counts
+            if nsec < 1_000_000_000 and v[0] == n0 and v[1 + n0] == n1 \
+                    and v[2 + n0 + n1] == n2:
+                return (sec, nsec, self._names, v[1:1 + n0], v[2 + n0:2 + n0 + n1],
+                        v[3 + n0 + n1:])
+        out = decode_joint_state(buf)
+        if buf[0] == 0 and buf[1] == 1:
+            self._learn(buf, out)
+        return out
+
+    def _learn(self, buf, out) -> None:
+        r = CdrReader(buf)
+        r.stamp()
         r.string()
-        names = r.strings()
+        r.strings()
         names_end = r.tell()
-        positions = r.float64_sequence()
-        if len(names) != len(positions):
-            raise ValueError(f'JointState has {len(names)} names but {len(positions)} '
-                             'positions')
-        if r.little_endian:
-            count_at = names_end + (-(names_end - 4)) % 4      # the 4-aligned count
-            pad = (-count_at) % 8 if positions else 0           # then 8-aligned doubles
-            self._key = bytes(data[12:count_at])
-            self._names = names
-            self._pos_off = count_at
-            self._pos_struct = _struct(f'<I{pad}x{len(positions)}d')
-        return stamp, names, positions
+        start = names_end + align_pad(names_end - 4, 4)       # the struct starts at a count
+        fmt, off = ['<'], start
+        for arr in out[3:]:
+            pad = align_pad(off - 4, 4)
+            fmt.append(f'{pad}xI' if pad else 'I')
+            off += pad + 4
+            if arr:
+                pad = align_pad(off - 4, 8)
+                fmt.append((f'{pad}x' if pad else '') + f'{len(arr)}d')
+                off += pad + 8 * len(arr)
+        self._key, self._size = bytes(buf[12:names_end]), off
+        self._off = start
+        self._body = struct.Struct(''.join(fmt))
+        self._counts = tuple(len(a) for a in out[3:])
+        self._names = out[2]
 
 
-def decode_joint_state(data: bytes) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:
+def joint_positions(decoded) -> Tuple[int, Tuple[str, ...], Tuple[float, ...]]:
     """
-    ``sensor_msgs/msg/JointState`` CDR -> ``(stamp ns, names, positions)``.
+    ``(stamp ns, names, positions)`` of a :func:`decode_joint_state` result.
 
-    :raises ValueError: malformed bytes, or names and positions of different lengths.
+    :raises ValueError: names and positions of different lengths.
     """
-    r = CdrReader(data)
-    stamp = r.stamp_ns()
-    r.string()                      # header.frame_id
-    names = r.strings()
-    positions = r.float64_sequence()
+    sec, nsec, names, positions = decoded[:4]
     if len(names) != len(positions):
         raise ValueError(f'JointState has {len(names)} names but {len(positions)} positions')
-    return stamp, names, positions
+    return sec * 1_000_000_000 + nsec, tuple(names), positions
 
 
 def decode_imu_orientation(data: bytes) -> Tuple[int, Tuple[float, float, float, float]]:

@@ -14,7 +14,7 @@ package is absent); bytes from :class:`.cdr.TfEncoder`.
 import math
 from typing import Dict, Iterable, List, Optional, Tuple
 
-from .cdr import decode_odometry_pose, JointStateDecoder, TfEncoder
+from .cdr import decode_odometry_pose, joint_positions, JointStateDecoder, TfEncoder
 from ..core.robot_state import JointTransforms, quat_multiply, Transform
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
@@ -79,7 +79,7 @@ class TfBuilder:
 
         :raises ValueError: malformed bytes, or a non-finite position of a URDF joint.
         """
-        stamp, names, positions = self._decoder.decode(data)
+        stamp, names, positions = joint_positions(self._decoder.decode(data))
         encoder, steps = self._layout(names)
         if not steps:
             return stamp, None

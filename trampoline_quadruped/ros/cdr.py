@@ -18,9 +18,10 @@ CDR either byte order, bounds checked). Pure Python (struct); imports nothing fr
 """
 import math
 import struct
-from typing import List, Optional, Sequence, Tuple
+from typing import List, Sequence, Tuple
 
-from ..recording.cdr import CdrReader, ENCAPSULATION_LE as ENCAP_LE
+from ..recording.cdr import (align_pad as _pad, CdrReader, decode_joint_state,  # noqa: F401
+                             ENCAPSULATION_LE as ENCAP_LE, JointStateDecoder)
 
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iI')
@@ -28,10 +29,6 @@ _IMU_DOUBLES = 37           # orientation 4 + 9 cov, angular velocity 3 + 9, acc
 _IMU_BODY = struct.Struct('<37d')
 _POINTS4 = struct.Struct('<12f')
 _ZERO9 = (0.0,) * 9
-
-
-def _pad(offset: int, align: int) -> int:
-    return (-offset) % align
 
 
 def _cdr_string(text: str) -> bytes:
@@ -245,78 +242,6 @@ class JointStateEncoder:
                 out.append(b'\x00' * pad + self._seq.pack(*arr))
                 off += pad + 8 * n
         return b''.join(out)
-
-
-def decode_joint_state(buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
-    """
-    Return (sec, nanosec, names, position, velocity, effort) of a serialized JointState.
-
-    :raises ValueError: on a malformed buffer.
-    """
-    r = CdrReader(buf)
-    sec, nsec = r.stamp()
-    r.string()
-    names = list(r.strings())
-    return (sec, nsec, names, r.float64_sequence(), r.float64_sequence(),
-            r.float64_sequence())
-
-
-class JointStateDecoder:
-    """
-    :func:`decode_joint_state` with a fast path for a publisher that repeats its layout.
-
-    The whole layout of the last message is kept (frame_id and names as bytes, the three
-    array lengths, the total size); a message of the same size with the same bytes up to the
-    positions and the same three lengths is read with one precompiled ``struct``. Anything
-    else takes the full decoder (same results, same errors), which learns the new layout.
-    The names list of the fast path is the same object each time: do not change it.
-    """
-
-    def __init__(self):
-        self._key = b''
-        self._size = 0
-        self._off = 0
-        self._body: Optional[struct.Struct] = None
-        self._counts: Tuple[int, int, int] = (0, 0, 0)
-        self._names: List[str] = []
-
-    def decode(self, buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
-        key = self._key
-        if (key and len(buf) == self._size and buf[0] == 0 and buf[1] == 1
-                and buf[12:12 + len(key)] == key):
-            sec, nsec = _STAMP.unpack_from(buf, 4)
-            v = self._body.unpack_from(buf, self._off)
-            n0, n1, n2 = self._counts
-            if nsec < 1_000_000_000 and v[0] == n0 and v[1 + n0] == n1 \
-                    and v[2 + n0 + n1] == n2:
-                return (sec, nsec, self._names, v[1:1 + n0], v[2 + n0:2 + n0 + n1],
-                        v[3 + n0 + n1:])
-        out = decode_joint_state(buf)
-        if buf[0] == 0 and buf[1] == 1:
-            self._learn(buf, out)
-        return out
-
-    def _learn(self, buf, out) -> None:
-        r = CdrReader(buf)
-        r.stamp()
-        r.string()
-        r.strings()
-        names_end = r.tell()
-        start = names_end + _pad(names_end - 4, 4)       # the struct starts at a count
-        fmt, off = ['<'], start
-        for arr in out[3:]:
-            pad = _pad(off - 4, 4)
-            fmt.append(f'{pad}xI' if pad else 'I')
-            off += pad + 4
-            if arr:
-                pad = _pad(off - 4, 8)
-                fmt.append((f'{pad}x' if pad else '') + f'{len(arr)}d')
-                off += pad + 8 * len(arr)
-        self._key, self._size = bytes(buf[12:names_end]), off
-        self._off = start
-        self._body = struct.Struct(''.join(fmt))
-        self._counts = tuple(len(a) for a in out[3:])
-        self._names = out[2]
 
 
 # -- geometry_msgs/Twist ---------------------------------------------------------------------
