@@ -480,13 +480,8 @@ def _tty_reader(bursts, fixed=False):
             if len(waiting) < vmin:
                 continue
             reads += 1
-            completions = []
-            for f in p.feed(bytes(waiting)):
-                done = a.completed
-                s = a.add(f, k)
-                completions.append(a.completed != done)
-                if s is not None:
-                    got.append((int(round(s.accel[0] / (16 * wit.G) * 32768)), k))
+            samples, completions = a.add_frames(p.feed(bytes(waiting)), k)
+            got += [(int(round(s.accel[0] / (16 * wit.G) * 32768)), k) for s in samples]
             waiting.clear()
             vmin = w.after_read(p, a, completions)
             if fixed:
@@ -574,8 +569,8 @@ def _switch_reader(raws, debounce_s=0.005, wait=True, period_ns=1_000_000):
                     seen.append((k, i))
                 k += 1
             waiting.clear()
-            frames = d.frames_to_wait(board_ns, period_ns) if wait else 1
-            want = max(1, min(51, frames) * fsp.FRAME_LEN - p.pending)
+            want = fsp.read_size(d.frames_to_wait(board_ns, period_ns) if wait else 1,
+                                 p.pending)
     return seen, reads
 
 

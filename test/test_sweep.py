@@ -3,6 +3,7 @@ import csv
 import json
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -228,9 +229,15 @@ def test_ctrl_c_cancels_the_rest_and_keeps_the_finished_rows(tmp_path):
         if p.poll() is None:
             p.kill()
             p.wait()
-    assert 'interrupted' in rest
+    m = re.search(r'interrupted: (\d+) runs cancelled, (\d+) finished rows', rest)
+    assert m, rest
+    cancelled, finished = int(m.group(1)), int(m.group(2))
     rows = _read(out / 'results.csv')
-    assert 1 <= len(rows) < 6 and all(not r['error'] for r in rows)
+    # what it says it kept is what is in the file, and every point is either there or
+    # cancelled: at least the one reported before the signal finished, at least one cancelled
+    assert len(rows) == finished and finished + cancelled == 6, rest
+    assert finished >= 1 and cancelled >= 1
+    assert all(not r['error'] for r in rows)
     # the kept rows are finished runs: their own points, with their measured figures
     # (the column name: how `--set sim.trampoline.stiffness` is written into the table)
     key = next(k for k in rows[0] if k.endswith('stiffness'))

@@ -157,6 +157,15 @@ class Parser(StreamParser):
             out.append(SwitchFrame(seq, bits, advance))
 
 
+def read_size(frames: int, pending: int) -> int:
+    """
+    Bytes a reader should wait for to get ``frames`` more whole frames (tty VMIN 1..255).
+
+    :param pending: bytes of a frame already begun (the parser's :attr:`pending`).
+    """
+    return max(1, min(255 // FRAME_LEN, frames) * FRAME_LEN - pending)
+
+
 class Debouncer:
     """
     Time-based debounce of the 4 switches.

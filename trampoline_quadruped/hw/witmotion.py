@@ -252,6 +252,23 @@ class BurstAssembler:
         self.samples += 1
         return sample
 
+    def add_frames(self, frames: Iterable[Frame], stamp_ns: int
+                   ) -> Tuple[List[ImuSample], List[bool]]:
+        """
+        :meth:`add` each frame; the samples, and per frame whether it ended a burst.
+
+        A burst ends with an emitted sample or a rejected one (:attr:`completed`), which is
+        what :class:`BurstWaiter` needs to know where the stream stands.
+        """
+        samples, completions = [], []
+        for f in frames:
+            done = self.completed
+            s = self.add(f, stamp_ns)
+            completions.append(self.completed != done)
+            if s is not None:
+                samples.append(s)
+        return samples, completions
+
     def _checked_quat(self, f: Frame, angles: Optional[Frame]) -> Optional[np.ndarray]:
         """Return the unit quaternion of a 0x59 frame, or None (counted) if implausible."""
         q = frame_quat_raw(f)

@@ -103,8 +103,8 @@ class FootSwitchDriver(Node):
             state = self.debouncer.state.copy()
             # Sleep until the next frame that can complete a change (a debounce's worth
             # when none is pending), not once a frame: no change is seen later for it.
-            wait = self.debouncer.frames_to_wait(self._board_ns, period_ns)
-            want = max(1, min(255 // fsp.FRAME_LEN, wait) * fsp.FRAME_LEN - self.parser.pending)
+            want = fsp.read_size(self.debouncer.frames_to_wait(self._board_ns, period_ns),
+                                 self.parser.pending)
         if want != self.transport.min_read:
             self.transport.set_min_read(want)
         if changed:

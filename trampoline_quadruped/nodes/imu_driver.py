@@ -81,13 +81,7 @@ class ImuDriver(Node):
         now_ns = self.get_clock().now().nanoseconds
         with self._lock:
             frames = self.parser.feed(data)
-            samples, completions = [], []
-            for f in frames:
-                done = self.assembler.completed
-                s = self.assembler.add(f, now_ns)
-                completions.append(self.assembler.completed != done)
-                if s is not None:
-                    samples.append(s)
+            samples, completions = self.assembler.add_frames(frames, now_ns)
             wait = self.waiter.after_read(self.parser, self.assembler, completions)
             # Several bursts in one read (USB batching, a late thread): the earlier ones
             # are back-dated by the nominal period; stamps always strictly increase.
