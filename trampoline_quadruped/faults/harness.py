@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from typing import Callable, Dict, List, Optional, Sequence, Tuple
@@ -120,6 +121,7 @@ class Graph:
         rclpy.init(context=self.ctx)
         self.nodes: Dict[str, Node] = {}
         self.procs: Dict[str, subprocess.Popen] = {}
+        self._logs: list = []                      # the processes' stderr files
         self._stop = threading.Event()
         overrides = overrides or {}
         remap = remap or {}
@@ -187,8 +189,14 @@ class Graph:
         for k, v in overrides.items():
             cmd += ['-p', f'{k}:={cli_run._ros_arg(v)}']
         cmd += list(extra)
+        # Its log to a file, not a pipe: nobody reads a pipe here, and a node that logs
+        # more than the pipe holds (64 kB: a slow machine's warnings) blocks in write()
+        # and stops answering (the likely cause of a restarted gait generator that "never
+        # answered" once in a fresh-clone make test on a slow machine; not confirmed).
+        log = tempfile.TemporaryFile()
+        self._logs.append(log)
         proc = subprocess.Popen(cmd, start_new_session=True, env=dict(os.environ),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                stdout=subprocess.DEVNULL, stderr=log,
                                 preexec_fn=preexec_fn)
         self.procs[name] = proc
         return proc
@@ -247,6 +255,9 @@ class Graph:
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     proc.wait(5)
+        for log in self._logs:
+            log.close()
+        self._logs.clear()
         self._stop.set()
         self._thread.join(10)
         self._destroy()
