@@ -13,8 +13,9 @@ import json
 from pathlib import Path
 import subprocess
 import sys
+import threading
 import time
-from typing import Callable, Dict
+from typing import Callable, Dict, List
 
 import numpy as np
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
@@ -784,8 +785,92 @@ def _mcap_imu_stamps(path: Path, tolerate_damage: bool = False) -> set:
     return out
 
 
+SEQUENCE_TOPIC = '/faults/sequence'
+
+
+class _Sequence:
+    """
+    A reliable std_msgs/UInt32 counter at 200 Hz (wall) on :data:`SEQUENCE_TOPIC`.
+
+    The sensor topics are best effort: a sample may be lost between processes (a full
+    shared-memory port while the recorder's process waits for a core), and that is the
+    middleware's loss, not the recorder's. A reliable topic recorded beside them is
+    retransmitted instead, so a gap in it inside the finished segments is the recorder's
+    own loss, exactly, with no tolerance.
+    """
+
+    def __init__(self, g: Graph):
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import UInt32
+        self._msg = UInt32
+        self._node = g.node('faults_sequence')
+        # depth 1000 (5 s): a reliable KEEP_LAST writer drops what the reader has not
+        # acknowledged once its history is full (depth 10 lost 45 of 60 messages in a 0.3 s
+        # SIGSTOP of the recorder, measured), and that would be the writer's loss
+        self._pub = self._node.create_publisher(UInt32, SEQUENCE_TOPIC, QoSProfile(
+            depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+        self.sent = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='faults-sequence', daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period, nxt = 0.005, time.monotonic()
+        while not self._stop.is_set():
+            try:
+                self._pub.publish(self._msg(data=self.sent))
+            except Exception:  # noqa: BLE001 - the graph was torn down under a failed case
+                return
+            self.sent += 1
+            nxt += period
+            self._stop.wait(max(0.0, nxt - time.monotonic()))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2.0)
+
+
+def _recorder_topics() -> list:
+    from ..core.params_recording import CONTRACT_TOPICS
+    return list(CONTRACT_TOPICS) + [SEQUENCE_TOPIC]
+
+
+def _mcap_sequence(path: Path) -> list:
+    """Read the :data:`SEQUENCE_TOPIC` values of one finished MCAP file, in file order."""
+    from mcap.reader import make_reader
+    out = []
+    with open(path, 'rb') as f:
+        for _, _, message in make_reader(f).iter_messages(topics=[SEQUENCE_TOPIC]):
+            out.append(int.from_bytes(message.data[4:8], 'little'))   # CDR LE header
+    return out
+
+
+def _sequence_gaps(values: list) -> str:
+    """'' if ``values`` run on without a gap or repeat, else where they do not."""
+    bad = [(a, b) for a, b in zip(values, values[1:]) if b != a + 1]
+    return ', '.join(f'{a} -> {b}' for a, b in bad[:8])
+
+
 def _observed_imu(g: Graph, lo: int, hi: int) -> set:
     return {s for _, s, _ in list(g.observer.imu) if lo <= s <= hi}
+
+
+def _runs_ms(stamps: set, origin: int, gap_ns: int = 6_000_000) -> str:
+    """Format runs of consecutive stamps as 'a-b (n)' in ms after ``origin`` (a loss)."""
+    runs: List[List[int]] = []
+    for s in sorted(stamps):
+        if runs and s - runs[-1][1] <= gap_ns:
+            runs[-1][1] = s
+            runs[-1][2] += 1
+        else:
+            runs.append([s, s, 1])
+    return ', '.join(f'{(a - origin) * 1e-6:.0f}-{(b - origin) * 1e-6:.0f} ({n})'
+                     for a, b, n in runs[:8]) + (' ...' if len(runs) > 8 else '')
+
+
+def _last_values(g: Graph, node: str) -> Dict:
+    st = g.observer.statuses(node)
+    return st[-1][3] if st else {}
 
 
 def recorder_sigkill(quick: bool, workdir: Path) -> Result:
@@ -793,8 +878,10 @@ def recorder_sigkill(quick: bool, workdir: Path) -> Result:
     bag = Path(workdir) / 'kill' / 'run.mcap'
     bag.parent.mkdir(parents=True, exist_ok=True)
     with Graph('sim') as g:
+        seq = _Sequence(g)
         g.start_process('mcap_recorder', overrides={'output': str(bag), 'max_duration': 1.0,
-                                                    'flush_period': 0.5})
+                                                    'flush_period': 0.5,
+                                                    'topics': _recorder_topics()})
         check(g.wait(lambda: g.observer.count_subscribers('/imu/data') >= 6, 60),
               'the recorder did not subscribe')
         g.run_sim(3.6 if quick else 6.6)
@@ -808,21 +895,36 @@ def recorder_sigkill(quick: bool, workdir: Path) -> Result:
         # one open segment, or none: a kill between a rotation's rename and the next
         # message (the writer opens the next segment on it) leaves only finished ones
         check(len(part) <= 1, f'open segments: {[p.name for p in part]}')
+        seq.stop()
         complete = set()
+        ends = []
+        sequence = []
         for p in done:
             stamps = _mcap_imu_stamps(p)           # raises on a damaged file
             # (the first segment may end before discovery matched /imu/data)
             check(stamps or p == done[0], f'{p.name}: no /imu/data')
             complete |= stamps
+            ends.append(max(stamps, default=0))
+            sequence += _mcap_sequence(p)
+        # the recorder's own loss: none at all inside the finished segments
+        check(len(sequence) > 100, f'{len(sequence)} {SEQUENCE_TOPIC} messages recorded')
+        gaps = _sequence_gaps(sequence)
+        check(not gaps, f'{SEQUENCE_TOPIC} (reliable) has gaps inside the finished '
+              f'segments: {gaps}')
         partial = _mcap_imu_stamps(part[0], tolerate_damage=True) if part else set()
         lo = min(complete)
         seen = _observed_imu(g, lo, kill_stamp)
         lost = seen - complete - partial
         # best-effort QoS (the sensor topics) may lose a sample in transit anywhere: that is
-        # the middleware's, not the kill's; what the kill may cost is the open segment's
+        # the middleware's, not the kill's (the reliable sequence above shows the recorder
+        # lost nothing); what the kill may cost is the open segment's. Reported, and bounded
+        # only against a gross fault (a topic not recorded for seconds).
         inside = {s for s in lost if s <= max(complete)}
-        check(len(inside) <= max(2, 0.01 * len(seen)),
-              f'{len(inside)} IMU samples missing inside the finished segments')
+        where = (f'{_runs_ms(inside, lo)} ms of sim time after the first recorded; segments '
+                 f'end at {[round((e - lo) * 1e-6) for e in ends]} ms; last status of the '
+                 f'recorder: {_last_values(g, "mcap_recorder")}')
+        check(len(inside) <= 0.25 * len(seen),
+              f'{len(inside)} IMU samples missing inside the finished segments ({where})')
         lost -= inside
         from ..recording.reader import bag_info
         info = bag_info(bag)
@@ -841,10 +943,13 @@ def recorder_sigkill(quick: bool, workdir: Path) -> Result:
                                              'chunk' if part else 'killed between two '
                                              'segments, none open'),
                   f'{len(lost)} of {len(seen)} IMU samples in the open segment after its '
-                  f'last flush (`flush_period` 0.5 s here; default 1 s); {len(inside)} '
-                  'inside finished segments (best-effort QoS in transit)',
+                  f'last flush (`flush_period` 0.5 s here; default 1 s); none of '
+                  f'{len(sequence)} messages of a reliable 200 Hz counter inside the '
+                  f'finished segments; {len(inside)} IMU samples there (best-effort QoS, '
+                  'lost in transit between processes' + (f': {where}' if inside else '') + ')',
                   {'segments': len(done), 'lost_imu': len(lost), 'seen_imu': len(seen),
-                   'part_readable_imu': len(partial), 'lost_in_transit': len(inside)})
+                   'part_readable_imu': len(partial), 'lost_in_transit': len(inside),
+                   'sequence_recorded': len(sequence)})
 
 
 def _tmpfs(path: Path, size: str) -> bool:
@@ -875,9 +980,11 @@ def disk_full(quick: bool, workdir: Path) -> Result:
            'RLIMIT_FSIZE 384 KiB on the recorder process (no tmpfs: not root)')
     try:
         with Graph('sim') as g:
+            seq = _Sequence(g)
             g.start_process('mcap_recorder', overrides={
                 'output': str(bag), 'max_duration': 1.0 if mounted else 0.0,
-                'flush_period': 0.5}, preexec_fn=None if mounted else _fsize_limit(384 << 10))
+                'flush_period': 0.5, 'topics': _recorder_topics()},
+                preexec_fn=None if mounted else _fsize_limit(384 << 10))
             check(g.wait(lambda: g.observer.count_subscribers('/imu/data') >= 6, 60),
                   'the recorder did not subscribe')
             t_wall = time.monotonic_ns()
@@ -894,15 +1001,22 @@ def disk_full(quick: bool, workdir: Path) -> Result:
             g.run_sim(2.0)
             last = g.observer.statuses('mcap_recorder', t_wall)[-1]
             g.kill('mcap_recorder', sig=2)                 # SIGINT: finish what it can
+            seq.stop()
             done, part = _segments(bag)
             complete = set()
+            sequence = []
             for p in done:
                 complete |= _mcap_imu_stamps(p)
+                sequence += _mcap_sequence(p)
+            # the recorder's own loss before the disk filled: none (see _Sequence)
+            gaps = _sequence_gaps(sequence)
+            check(not gaps, f'{SEQUENCE_TOPIC} (reliable) has gaps inside the finished '
+                  f'segments: {gaps}')
             ok_end = max(complete) if complete else t0
             seen = _observed_imu(g, min(complete) if complete else t0, ok_end)
             inside = seen - complete        # best-effort QoS: the middleware's, in transit
-            check(len(inside) <= max(2, 0.01 * len(seen)), f'{len(inside)} IMU samples '
-                  'missing inside the finished segments')
+            check(len(inside) <= 0.25 * len(seen), f'{len(inside)} IMU samples missing '
+                  f'inside the finished segments ({_runs_ms(inside, min(complete))} ms)')
     finally:
         if mounted:
             subprocess.run(['umount', '-l', str(mnt)], capture_output=True, timeout=10)
@@ -917,10 +1031,11 @@ def disk_full(quick: bool, workdir: Path) -> Result:
                   'the `mcap` library), the failing one left as `.part`; retry every 5 s',
                   f'{dropped} messages counted as dropped (`dropped_write_error`) in the '
                   f'{(g.sim_time_ns() - full_at) * 1e-9:.0f} s after the disk filled; '
-                  f'{len(inside)} of {len(seen)} IMU samples missing inside the finished '
-                  'segments (best-effort QoS in transit)',
+                  f'none of {len(sequence)} messages of a reliable 200 Hz counter and '
+                  f'{len(inside)} of {len(seen)} IMU samples (best-effort QoS, in transit) '
+                  'missing inside the finished segments',
                   {'segments': len(done), 'dropped_write_error': dropped, 'tmpfs': mounted,
-                   'lost_in_transit': len(inside)})
+                   'lost_in_transit': len(inside), 'sequence_recorded': len(sequence)})
 
 
 CASES.update({'recorder_sigkill': recorder_sigkill, 'disk_full': disk_full})
