@@ -805,7 +805,7 @@ class _Sequence:
         self._msg = UInt32
         self._node = g.node('faults_sequence')
         # depth 1000 (5 s): a reliable KEEP_LAST writer drops what the reader has not
-        # acknowledged once its history is full (depth 10 lost 45 of 60 messages in a 0.3 s
+        # acknowledged once its history is full (depth 10 lost 44 of 60 messages in a 0.3 s
         # SIGSTOP of the recorder, measured), and that would be the writer's loss
         self._pub = self._node.create_publisher(UInt32, SEQUENCE_TOPIC, QoSProfile(
             depth=1000, reliability=ReliabilityPolicy.RELIABLE))
@@ -841,7 +841,9 @@ def _mcap_sequence(path: Path) -> list:
     out = []
     with open(path, 'rb') as f:
         for _, _, message in make_reader(f).iter_messages(topics=[SEQUENCE_TOPIC]):
-            out.append(int.from_bytes(message.data[4:8], 'little'))   # CDR LE header
+            # CDR: a 4-byte encapsulation header (byte 1: 1 little endian, 0 big), the uint32
+            order = 'little' if message.data[1] == 1 else 'big'
+            out.append(int.from_bytes(message.data[4:8], order))
     return out
 
 
