@@ -123,3 +123,12 @@ def test_a_latch_is_the_simulators_only_when_the_device_itself_went_silent():
     feet = bench.latch_cause(_hw('/foot_contacts stale (50 ms > 40 ms contacts_timeout)', L),
                              {'feet': {'gaps': [(L, 48.0)]}})
     assert feet['latches_graph'] == 0 and 'feet' in feet['latch_cause']
+
+
+def test_figures_go_to_a_file_or_to_standard_output_for_a_dash(tmp_path, capsys):
+    bench.write_output('-', '| a |\n', 'markdown')
+    assert capsys.readouterr().out == '| a |\n'
+    assert not (tmp_path / '-').exists()
+    out = tmp_path / 'sub' / 'bench.md'
+    bench.write_output(str(out), '| b |\n', 'markdown')
+    assert out.read_text() == '| b |\n' and f'markdown: {out}' in capsys.readouterr().out

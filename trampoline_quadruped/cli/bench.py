@@ -72,9 +72,11 @@ def register(subparsers) -> None:
         'bench', help='measure the control tick against a bare rclpy baseline',
         description=__doc__.split('\n')[1])
     p.add_argument('--quick', action='store_true', help='short runs (under 2 minutes)')
-    p.add_argument('--json', metavar='PATH', help='write every figure as JSON')
+    p.add_argument('--json', metavar='PATH', help='write every figure as JSON (- = standard '
+                   'output)')
     p.add_argument('--markdown', metavar='PATH',
-                   help='write the figures as the Markdown tables of docs/PERFORMANCE.md')
+                   help='write the figures as the Markdown tables of docs/PERFORMANCE.md '
+                   '(- = standard output)')
     p.add_argument('--only', metavar='SECTION[,SECTION]',
                    help=f'run only these sections ({", ".join(SECTIONS)})')
     p.set_defaults(func=run)
@@ -880,11 +882,17 @@ def run(args) -> int:
     r['wall_s'] = round(time.monotonic() - progress.t0, 1)
     _print(r)
     if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(markdown(r))
-        print(f'  markdown: {args.markdown}')
+        write_output(args.markdown, markdown(r), 'markdown')
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(r, indent=2, sort_keys=True))
-        print(f'  json: {args.json}')
+        write_output(args.json, json.dumps(r, indent=2, sort_keys=True) + '\n', 'json')
     return 130 if interrupted else 0
+
+
+def write_output(path: str, text: str, label: str) -> None:
+    """Write ``text`` to ``path`` (its directory made), or to standard output for ``-``."""
+    if path == '-':
+        sys.stdout.write(text)
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(text)
+    print(f'  {label}: {path}')
