@@ -10,8 +10,9 @@ from trampoline_quadruped.analysis import results as res
 from trampoline_quadruped.analysis.contact_runs import contact_runs
 from trampoline_quadruped.analysis.experiment_metrics import run_metrics, yaw_metrics
 from trampoline_quadruped.cli import main as cli
+from trampoline_quadruped.core.command_schedule import (command_at, format_cmd_schedule,
+                                                        parse_cmd_schedule)
 from trampoline_quadruped.experiments import catalog, runner
-from trampoline_quadruped.experiments.graph_run import command_at
 from trampoline_quadruped.recording.reader import decode_messages
 from trampoline_quadruped.recording.timeseries import load_timeseries
 
@@ -82,12 +83,30 @@ def test_overrides_go_to_the_nodes_that_declare_them():
         runner.params_sections({'foot_mux.k_py': 1.0})
 
 
-def test_command_script_publishes_inside_windows_and_zeros_after():
+def test_command_schedule_publishes_inside_windows_and_zeros_after():
     w = [(1.0, 2.0, (0.0, 0.6, 0.0))]
     assert command_at(w, 0.5) is None
     assert command_at(w, 1.0) == (0.0, 0.6, 0.0)
     assert command_at(w, 2.05) == (0.0, 0.0, 0.0)
     assert command_at(w, 2.2) is None
+
+
+def test_command_schedule_text_round_trips_and_refuses_bad_entries():
+    (turn,) = catalog.experiment('yaw')
+    text = format_cmd_schedule(turn.commands)
+    back = parse_cmd_schedule(text)
+    assert [(a, b, c) for a, b, c in back] == [
+        (c.start_s, c.end_s, (c.vx, c.vy, c.wz)) for c in turn.commands]
+    assert format_cmd_schedule([{'start_s': 1, 'end_s': 2, 'vy': 0.4}]) == \
+        '1.0,2.0,0.0,0.4,0.0'
+    assert parse_cmd_schedule('') == [] and parse_cmd_schedule(' ; ') == []
+    assert parse_cmd_schedule('3,4,0,0,1; 1,2,0.1,0,0')[0][0] == 1.0     # sorted by start
+    for bad, why in (('1,2,0,0', '5 numbers'), ('1,2,0,0,nan', 'non-finite'),
+                     ('2,1,0,0,0', 'START < END'), ('-1,1,0,0,0', 'START < END'),
+                     ('1,2,x,0,0', 'could not convert')):
+        with pytest.raises(ValueError, match=r'cmd_schedule\[0\]') as e:
+            parse_cmd_schedule(bad)
+        assert why in str(e.value)
 
 
 def test_yaw_settle_time_from_a_synthetic_step():
@@ -237,3 +256,32 @@ def test_fig12_from_metric_rows(tmp_path):
             ((0.0, 0.15), (0.03, 0.25), (0.03, 0.24), (0.06, None))]
     png = fig12(rows, tmp_path / 'f.png')
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def test_a_run_with_commands_is_the_same_run_again(tmp_path):
+    """The twin publishes the scheduled /cmd_vel in the tick: same seed, same run."""
+    spec = catalog.expand([s for s in catalog.experiment('move')
+                           if s.tags['case'] == 'lateral'], seeds=1, duration_s=6.0)[0]
+    assert spec.commands
+    runs = [runner.run_one(spec, tmp_path / name) for name in ('a', 'b')]
+    assert all(r['returncode'] == 0 for r in runs), runs
+    bags = [tmp_path / name / r['bag'] for name, r in zip(('a', 'b'), runs)]
+    pfile = (tmp_path / 'a' / runs[0]['params_file']).read_text()
+    assert 'cmd_schedule' in pfile
+
+    def cmd_and_feet(bag):
+        cmds = [(m.linear.x, m.linear.y, m.angular.z)
+                for _, _, _, m in decode_messages(bag, ['/cmd_vel'])]
+        feet = [(m.header.stamp.sec, m.header.stamp.nanosec,
+                 tuple((p.x, p.y, p.z) for p in m.polygon.points))
+                for _, _, _, m in decode_messages(bag, ['/foot_positions'])]
+        return cmds, feet
+    (cmd_a, feet_a), (cmd_b, feet_b) = cmd_and_feet(bags[0]), cmd_and_feet(bags[1])
+    window = spec.commands[0]
+    want = round((window.end_s - window.start_s) / 0.005)
+    # every tick of the window (here it runs to the end of the shortened run), from the twin
+    assert abs(sum(1 for c in cmd_a if c == (window.vx, window.vy, window.wz)) - want) <= 1
+    assert set(cmd_a) <= {(window.vx, window.vy, window.wz), (0.0, 0.0, 0.0)}
+    assert cmd_a == cmd_b
+    # bit-identical commands to the servos, tick by tick, in both runs
+    assert len(feet_a) > 1000 and feet_a == feet_b

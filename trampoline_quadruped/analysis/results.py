@@ -414,8 +414,10 @@ PROTOCOL = """\
 `trampoline_quadruped/experiments/catalog.py` lists every run; each runs once per seed
 (sim_bridge `seed`) as its own `trampoline run --mode sim` process with the recorder, and
 `DIR/<experiment>/manifest.json` lists the bags with their seed and parameter overrides.
+Commands are sim_bridge's `cmd_schedule` windows: the twin publishes `/cmd_vel` in the
+tick, before the sensors, so a run with commands is the same run again for its seed.
 Metrics are from the bag: the steady window starts after the build-up (5 s for hopping and
-bounding, 4 s with a command script), "before" is the 3 s before the first command,
+bounding, 4 s with commands), "before" is the 3 s before the first command,
 "during" the command + 1 s, "end" the last 3 s.
 
 | experiment | runs (simulated s) | what changes |

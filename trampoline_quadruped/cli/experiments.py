@@ -251,13 +251,11 @@ def collect(out: Path, recompute: bool = True) -> Dict[str, List[dict]]:
 
 
 def _seeds_identical(results: Dict[str, List[dict]]) -> bool:
-    """Whether every run without a command script is the same for all of its seeds."""
+    """Whether every run is the same for all of its seeds (commands are deterministic)."""
     seen: Dict[tuple, str] = {}
     multi = False
     for exp, runs in results.items():
         for r in runs:
-            if r.get('commands'):
-                continue
             key = (exp, r.get('label'))
             val = json.dumps(r.get('metrics', {}).get('steady'), sort_keys=True)
             if key in seen:
@@ -331,10 +329,9 @@ def report(out: Path, results_path: Path, figures: bool = True,
     meta.update(meta_extra or {})
     if _seeds_identical(results):
         meta['note'] = ('the seeds change nothing in this twin (no seeded noise or '
-                        'imperfections): every run without a /cmd_vel script is the same '
-                        'for every seed (sd 0, n counts repeats); runs with one differ '
-                        "only by the tick on which the script's messages land (it runs "
-                        'beside the lockstep graph, as a teleop would)')
+                        'imperfections): every run is the same for every seed (sd 0, n '
+                        'counts repeats), the ones with commands too (the twin publishes '
+                        "the scheduled /cmd_vel in the tick: sim_bridge's cmd_schedule)")
     results_path.parent.mkdir(parents=True, exist_ok=True)
     results_path.write_text(render_markdown(rows, meta))
     agree = sum(1 for r in rows if r['agrees'] is True)

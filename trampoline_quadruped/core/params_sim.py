@@ -27,6 +27,11 @@ SIM_BRIDGE: Tuple[ParamSpec, ...] = (
     ParamSpec('push_schedule', '', "scripted pushes separated by ';', each 'T,FX,FY,FZ,TX,TY,"
               "TZ,DURATION[,FRAME]' (sim time s, N, N m, s; FRAME world (default) or "
               'base_link); empty = none', kind='string'),
+    ParamSpec('cmd_schedule', '', "scripted /cmd_vel windows separated by ';', each "
+              "'START,END,VX,VY,WZ' (sim time s, m/s, rad/s): published by the twin at each "
+              'tick inside a window, before the sensors (deterministic in lockstep), zeros '
+              'for 0.1 s after; empty = none (no /cmd_vel publisher)', kind='string',
+              read_only=True),
     ParamSpec('realtime', False, 'pace the simulation to the wall clock and apply the latest '
               '/foot_positions (no lockstep)', kind='bool'),
     ParamSpec('gui', False, 'open the pybullet GUI where a display exists (DIRECT otherwise)',

@@ -1,1 +1,1 @@
-"""The paper's experiments through the node graph: catalog (data), runner, graph_run."""
+"""The paper's experiments through the node graph: catalog (data) and runner."""

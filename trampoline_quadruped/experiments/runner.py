@@ -1,8 +1,9 @@
 """
 Run experiments through the node graph, one subprocess per run, and write the manifests.
 
-Each run is ``python -m trampoline_quadruped.experiments.graph_run`` (``trampoline run
---mode sim`` in lockstep, with the recorder, plus the ``/cmd_vel`` script): a fresh
+Each run is ``trampoline run --mode sim`` in lockstep with the recorder, its command
+windows in ``sim_bridge``'s ``cmd_schedule`` (the twin publishes ``/cmd_vel`` in the tick, so
+the same seed gives the same run, commands included): a fresh
 interpreter and DDS participant per run, so no state (a stale participant, a latched
 safe stance, a leaked executor) carries from one run to the next, and a run that hangs or
 crashes is killed and reported without taking the rest down. The cost is about 3 s of
@@ -31,6 +32,7 @@ import yaml
 
 from .catalog import RunSpec
 from ..core import params as core_params
+from ..core.command_schedule import format_cmd_schedule
 from ..core.robot import config_path
 
 #: the nodes `trampoline run --mode sim --record` starts (overrides may address these)
@@ -105,15 +107,17 @@ def run_one(spec: RunSpec, out_dir: Path, timeout_s: Optional[float] = None) -> 
     for sub in ('bags', 'summaries', 'logs', 'params'):
         (out_dir / sub).mkdir(parents=True, exist_ok=True)
     pfile = out_dir / entry['params_file']
-    pfile.write_text(yaml.safe_dump(params_sections(spec.params, spec.seed),
-                                    default_flow_style=False))
+    body = params_sections(spec.params, spec.seed)
+    if spec.commands:
+        body.setdefault('sim_bridge', {'ros__parameters': {}})['ros__parameters'][
+            'cmd_schedule'] = format_cmd_schedule(spec.commands)
+    pfile.write_text(yaml.safe_dump(body, default_flow_style=False))
     core_params.validate_files([str(pfile)])
     bag = out_dir / entry['bag']
     if bag.exists():
         bag.unlink()
-    cmd = [sys.executable, '-m', 'trampoline_quadruped.experiments.graph_run',
-           '--commands', json.dumps(entry['commands']), '--',
-           '--params', str(config_path(spec.preset)), '--params', str(pfile),
+    cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode', 'sim',
+           '--quiet', '--params', str(config_path(spec.preset)), '--params', str(pfile),
            '--duration', repr(float(spec.duration_s)), '--settle', repr(float(spec.settle_s)),
            '--record', str(bag), '--summary-json', str(out_dir / entry['summary'])]
     env = dict(os.environ)

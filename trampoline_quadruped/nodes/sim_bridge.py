@@ -36,13 +36,21 @@ axes at the push's start (then held fixed in the world); ``world`` or ``odom``: 
 later sim time = start then. Any other frame or a non-finite value is rejected and counted
 (``pushes_rejected``). ``push_schedule`` holds scripted pushes, ``;``-separated
 ``T,FX,FY,FZ,TX,TY,TZ,DURATION[,FRAME]`` entries (the closed loop's ``--push`` format).
+
+Scripted commands: ``cmd_schedule`` (``;``-separated ``START,END,VX,VY,WZ`` windows,
+``core/command_schedule.py``) makes the twin publish ``/cmd_vel`` itself at each tick of a
+window, zeros for 0.1 s after it, as a teleop would. It goes out after ``/clock`` and before
+the tick's sensors, so in lockstep the motion generator has it when it computes that tick:
+the same seed and schedule give the same run (a separate script node's command reaches
+the graph a tick or more late, by the scheduling of the moment). Without a schedule there is
+no ``/cmd_vel`` publisher here.
 """
 import math
 import sys
 import time
 from typing import Optional
 
-from geometry_msgs.msg import PolygonStamped, WrenchStamped
+from geometry_msgs.msg import PolygonStamped, Twist, WrenchStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -50,14 +58,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
+from ..core.command_schedule import command_at, parse_cmd_schedule
 from ..core.legs import JOINT_NAMES, LEGS
 from ..core.robot import load_robot_config
 from ..ros import cdr
 from ..ros import diagnostics as diag
 from ..ros.conversions import RawDecoders
 from ..ros.params import ParamBinding
-from ..ros.qos import (CLOCK, FOOT_CONTACTS, FOOT_POSITIONS, IMU, JOINT_STATES, RELIABLE,
-                       SENSOR, SIM_ODOM, SIM_PUSH)
+from ..ros.qos import (CLOCK, CMD_VEL, FOOT_CONTACTS, FOOT_POSITIONS, IMU, JOINT_STATES,
+                       RELIABLE, SENSOR, SIM_ODOM, SIM_PUSH)
 from ..ros.spin import run_node
 from ..sim.config import load_sim_config, SimConfig
 from ..sim.world import Push, rotation_matrix, World
@@ -154,6 +163,8 @@ class SimBridge(Node):
         self.frame_imu = v['imu_frame_id']
         self.push_duration = float(v['push_duration'])
         self._pushes = parse_push_schedule(v['push_schedule'])
+        self._cmd_windows = parse_cmd_schedule(v['cmd_schedule'])
+        self.cmd_published = 0
         self.pushes_applied = 0
         self.pushes_rejected = 0
         self.last_push = ''
@@ -182,6 +193,8 @@ class SimBridge(Node):
         self._pub_contacts = self.create_publisher(JointState, FOOT_CONTACTS, SENSOR)
         self._pub_joints = self.create_publisher(JointState, JOINT_STATES, RELIABLE)
         self._pub_odom = self.create_publisher(Odometry, SIM_ODOM, RELIABLE)
+        self._pub_cmd = (self.create_publisher(Twist, CMD_VEL, RELIABLE)
+                         if self._cmd_windows else None)
         # The per-tick messages go out and come in serialized (ros/cdr.py): rclpy's
         # per-field conversion was a large share of each lockstep tick.
         self._enc_imu = cdr.ImuEncoder(self.frame_imu)
@@ -199,7 +212,8 @@ class SimBridge(Node):
             f'twin: trampoline {self.cfg.trampoline.model}, '
             f'{"realtime" if self.realtime else "lockstep"}, '
             f'{"GUI" if self.world.gui else "DIRECT"}, seed {v["seed"]}, '
-            f'{len(self._pushes)} scheduled pushes')
+            f'{len(self._pushes)} scheduled pushes, {len(self._cmd_windows)} scheduled '
+            'command windows')
         self.get_logger().info(self.world.imp.summary())
 
     # -- properties polled by `trampoline run` ---------------------------------------------
@@ -246,6 +260,7 @@ class SimBridge(Node):
             'mode': 'realtime' if self.realtime else 'lockstep', 'last_error': self.last_error,
             'pushes_applied': self.pushes_applied, 'pushes_rejected': self.pushes_rejected,
             'pushes_pending': len(self._pushes), 'last_push': self.last_push,
+            'cmd_published': self.cmd_published,
             'ideal': self.world.ideal, **self._imp_values}
 
     def _params_changed(self, values):
@@ -374,6 +389,8 @@ class SimBridge(Node):
         s = self.world.sense()
         sec, nsec = cdr.split_ns(self._t_ns())
         self._pub_clock.publish(cdr.encode_clock(sec, nsec))
+        if self._pub_cmd is not None:
+            self._publish_scheduled_cmd()
         self._pub_contacts.publish(self._enc_contacts.encode(
             sec, nsec, [1.0 if c else 0.0 for c in s.contacts],
             (), s.forces.tolist() if s.forces is not None else ()))
@@ -387,6 +404,16 @@ class SimBridge(Node):
                                                      v_body.tolist(), s.true_gyro.tolist()))
         self._waiting = True
         self._sent_at = time.monotonic()
+
+    def _publish_scheduled_cmd(self) -> None:
+        """Publish the ``cmd_schedule`` command of the current tick, if any."""
+        cmd = command_at(self._cmd_windows, self.sim_time_s)
+        if cmd is None:
+            return
+        tw = Twist()
+        tw.linear.x, tw.linear.y, tw.angular.z = cmd
+        self._pub_cmd.publish(tw)
+        self.cmd_published += 1
 
     def close(self) -> None:
         """Stop stepping and disconnect the physics (idempotent)."""
