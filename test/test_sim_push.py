@@ -128,6 +128,10 @@ def test_bridge_refuses_a_bad_schedule(ros_context):
         SimBridge(context=ros_context, parameter_overrides=[
             Parameter('trampoline', value='plate'),
             Parameter('push_schedule', value='1,2,3')])
+    with pytest.raises(ValueError, match=r"cmd_schedule\[1\] '3,2,0,0,0'"):
+        SimBridge(context=ros_context, parameter_overrides=[
+            Parameter('trampoline', value='plate'),
+            Parameter('cmd_schedule', value='1,2,0,0.3,0; 3,2,0,0,0')])
 
 
 def test_push_on_sim_push_through_the_graph_shows_and_recovers(tmp_path, ros_context):

@@ -151,6 +151,9 @@ class SimBridge(Node):
         self._decode = RawDecoders()
         self.binding = ParamBinding(self, 'sim_bridge', self._params_changed)
         v = self.binding.values
+        # the schedules first: a malformed one stops the node before pybullet connects
+        parse_push_schedule(v['push_schedule'])
+        self._cmd_windows = parse_cmd_schedule(v['cmd_schedule'])
         self.robot = load_robot_config(v['robot_config'] or None)
         self.cfg = sim_config_from_values(v)
         self.world = World(self.robot, self.cfg, seed=v['seed'], gui=v['gui'])
@@ -163,7 +166,6 @@ class SimBridge(Node):
         self.frame_imu = v['imu_frame_id']
         self.push_duration = float(v['push_duration'])
         self._pushes = parse_push_schedule(v['push_schedule'])
-        self._cmd_windows = parse_cmd_schedule(v['cmd_schedule'])
         self.cmd_published = 0
         self.pushes_applied = 0
         self.pushes_rejected = 0
