@@ -8,9 +8,9 @@ process recording the contract topics and a reliable 200 Hz counter
 SIGSTOPped for STOP_S wall seconds (0.3), then resumed; AFTER_S sim seconds later (4) it is
 stopped with SIGINT, and its bag is compared with what this process saw: the
 ``/imu/data`` samples missing (best effort), and gaps in the counter (reliable).
-``--profile`` gives this process and the recorder a Fast DDS XML profile
-(``config/fastdds_shm_deep.xml``); it must come before the first participant, so this
-tool is a process of its own. Prints one line (``--json``: one JSON object).
+``--profile`` gives this process and the recorder a Fast DDS XML profile (deeper
+shared-memory buffers, say: docs/recording.md); it must come before the first participant,
+so this tool is a process of its own. Prints one line (``--json``: one JSON object).
 """
 import argparse
 import json
