@@ -108,6 +108,7 @@ def test_twist_decoder_matches_rclpy(values):
         struct.pack('<d', v) for v in values]
     with pytest.raises(ValueError, match='truncated'):
         cdr.decode_twist(serialize_message(t)[:-1])
+    assert cdr.encode_twist(*values) == serialize_message(t)      # what sim_bridge sends
 
 
 @settings(max_examples=300, deadline=None)

@@ -842,13 +842,10 @@ def _recorder_topics() -> list:
 def _mcap_sequence(path: Path) -> list:
     """Read the :data:`SEQUENCE_TOPIC` values of one finished MCAP file, in file order."""
     from mcap.reader import make_reader
-    out = []
+    from ..recording.cdr import CdrReader
     with open(path, 'rb') as f:
-        for _, _, message in make_reader(f).iter_messages(topics=[SEQUENCE_TOPIC]):
-            # CDR: a 4-byte encapsulation header (byte 1: 1 little endian, 0 big), the uint32
-            order = 'little' if message.data[1] == 1 else 'big'
-            out.append(int.from_bytes(message.data[4:8], order))
-    return out
+        return [CdrReader(message.data).uint32() for _, _, message in
+                make_reader(f).iter_messages(topics=[SEQUENCE_TOPIC])]
 
 
 def _sequence_gaps(values: list) -> str:

@@ -152,7 +152,7 @@ class SimBridge(Node):
         self.binding = ParamBinding(self, 'sim_bridge', self._params_changed)
         v = self.binding.values
         # the schedules first: a malformed one stops the node before pybullet connects
-        parse_push_schedule(v['push_schedule'])
+        self._pushes = parse_push_schedule(v['push_schedule'])
         self._cmd_windows = parse_cmd_schedule(v['cmd_schedule'])
         self.robot = load_robot_config(v['robot_config'] or None)
         self.cfg = sim_config_from_values(v)
@@ -165,7 +165,6 @@ class SimBridge(Node):
         self.max_duration = float(v['max_duration'])
         self.frame_imu = v['imu_frame_id']
         self.push_duration = float(v['push_duration'])
-        self._pushes = parse_push_schedule(v['push_schedule'])
         self.cmd_published = 0
         self.pushes_applied = 0
         self.pushes_rejected = 0
@@ -412,9 +411,8 @@ class SimBridge(Node):
         cmd = command_at(self._cmd_windows, self.sim_time_s)
         if cmd is None:
             return
-        tw = Twist()
-        tw.linear.x, tw.linear.y, tw.angular.z = cmd
-        self._pub_cmd.publish(tw)
+        vx, vy, wz = cmd
+        self._pub_cmd.publish(cdr.encode_twist(vx, vy, 0.0, 0.0, 0.0, wz))
         self.cmd_published += 1
 
     def close(self) -> None:

@@ -245,6 +245,14 @@ class JointStateEncoder:
 
 
 # -- geometry_msgs/Twist ---------------------------------------------------------------------
+_TWIST = struct.Struct('<6d')
+
+
+def encode_twist(vx: float, vy: float, vz: float, wx: float, wy: float, wz: float) -> bytes:
+    """Serialize a geometry_msgs/Twist (linear x, y, z, angular x, y, z)."""
+    return ENCAP_LE + _TWIST.pack(vx, vy, vz, wx, wy, wz)
+
+
 def decode_twist(buf) -> Tuple[float, float, float, float, float, float]:
     """
     Return (linear x, y, z, angular x, y, z) of a serialized geometry_msgs/Twist.
