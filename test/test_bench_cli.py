@@ -132,3 +132,46 @@ def test_figures_go_to_a_file_or_to_standard_output_for_a_dash(tmp_path, capsys)
     out = tmp_path / 'sub' / 'bench.md'
     bench.write_output(str(out), '| b |\n', 'markdown')
     assert out.read_text() == '| b |\n' and f'markdown: {out}' in capsys.readouterr().out
+
+
+def test_the_bare_hardware_floor_moves_every_stream_against_the_simulated_devices():
+    from trampoline_quadruped.cli.bench_hw_bare import BareHardware
+    from trampoline_quadruped.hw.simulators import (FootSwitchSimulator, ImuSimulator,
+                                                    ServoBusSimulator)
+    sims = [ImuSimulator(200.0), FootSwitchSimulator(1000.0), ServoBusSimulator()]
+    for s in sims:
+        s.start()
+    bare = None
+    try:
+        bare = BareHardware({'imu': sims[0].path, 'feet': sims[1].path,
+                             'servos': sims[2].path})
+        out = bare.run(1.5, warm_s=0.5)
+    finally:
+        if bare is not None:
+            bare.close()
+        for s in sims:
+            s.close()
+    rates = out['per_s']
+    # one IMU sample, one foot-switch read of five frames and one bus tick every 5 ms, and
+    # the mux's answer to each IMU sample (halved: a busy test machine)
+    for key in ('imu', 'feet', 'bus', 'foot_positions'):
+        assert rates[key] > 100, out
+    assert rates['bus_missing'] < rates['bus'] / 2, out        # the servos answered
+    assert {'main', 'imu', 'feet', 'bus'} <= set(out['threads_pct']), out
+    assert out['cpu_pct'] == pytest.approx(sum(out['threads_pct'].values()), abs=0.2)
+
+
+def test_the_bare_floor_names_a_ports_file_without_ports(tmp_path):
+    from trampoline_quadruped.cli import bench_hw_bare
+    p = tmp_path / 'ports.yaml'
+    p.write_text('imu_driver:\n  ros__parameters: {port: /dev/null}\n')
+    with pytest.raises(ValueError, match='foot_switch_driver'):
+        bench_hw_bare.ports_from_yaml(str(p))
+    r = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.bench_hw_bare',
+                        '--ports-yaml', str(p)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and 'no port for' in r.stderr
+
+
+def test_the_hardware_cpu_is_put_over_its_bare_floor():
+    r = {'hardware': {'one': {'cpu_graph_pct': 52.0, 'bare': {'cpu_pct': 13.0}}}}
+    assert bench._ratios(r)['hardware_one_cpu_over_bare'] == 4.0

@@ -11,7 +11,9 @@ Sections (all figures from one run on one machine, so every figure is also a rat
   ratio to the baseline, both layouts.
 - ``hardware``: ``trampoline run --mode hardware`` against the simulated devices (in their
   own process), one process and separate processes: late ticks, latches, CPU % per
-  process from /proc.
+  process from /proc; beside it the bare floor of the one-process layout on the same
+  devices (``cli/bench_hw_bare.py``: the same ports, topics, nodes, threads and timers,
+  none of the work), CPU % per thread.
 - ``twin``: lockstep real-time factor through the graph with and without the recorder
   and in separate processes, the realtime twin (recorder and teleop_keyboard running),
   the ROS-free closed loop, physics alone (pybullet stepping with a fixed command), and
@@ -40,7 +42,8 @@ SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
 CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
 #: seconds per measurement: (quick, full)
 SECONDS = {
-    'latency': (3.0, 20.0), 'hardware': (8.0, 60.0), 'lockstep': (6.0, 20.0),
+    'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (3.0, 20.0),
+    'lockstep': (6.0, 20.0),
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
     'recorder': (2.0, 10.0),
 }
@@ -342,7 +345,9 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
 
 
 # -- c: hardware path ----------------------------------------------------------------------
-def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress) -> dict:
+def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress,
+              bare_s: float = 0.0) -> dict:
+    """Measure the hardware path in ``layout``; with ``bare_s`` (one process) its floor too."""
     ports = tmp / f'ports-{layout}.yaml'
     sim_stats = tmp / f'sims-{layout}.json'
     sims = _spawn([sys.executable, '-m', 'trampoline_quadruped.hw.simulators',
@@ -351,6 +356,8 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress) -> dic
     procs = [sims]
     try:
         out = _hardware_run(layout, seconds, tmp, progress, ports, sims, procs)
+        if layout == 'one' and bare_s and 'error' not in out:
+            out['bare'] = _hardware_bare(bare_s, tmp, progress, ports)
     finally:
         _stop(procs)
     if 'error' not in out:
@@ -361,6 +368,23 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress) -> dic
             out['simulators_max_gap_ms'] = {k: v['max_tick_gap_ms'] for k, v in stats.items()}
             out['simulators_gaps_over_20ms'] = {k: len(v['gaps']) for k, v in stats.items()}
     return out
+
+
+def _hardware_bare(seconds: float, tmp: Path, progress: Progress, ports: Path) -> dict:
+    """Measure the one-process hardware path's bare floor on the same simulated devices."""
+    out = tmp / 'hw-bare.json'
+    warm = 1.5
+    bare = _spawn([sys.executable, '-m', 'trampoline_quadruped.cli.bench_hw_bare',
+                   '--ports-yaml', str(ports), '--seconds', str(seconds), '--warm', str(warm),
+                   '--json', str(out)], tmp / 'hw-bare.log')
+    try:
+        progress.wait(seconds + warm + 30.0, poll=lambda: bare.poll() is not None)
+    finally:
+        _stop([bare])
+    if not out.exists():
+        return {'error': f'the bare floor wrote nothing (exit {bare.returncode}); '
+                         f'log {tmp / "hw-bare.log"}'}
+    return json.loads(out.read_text())
 
 
 #: the devices whose silence each kind of stale-input latch follows from
@@ -704,6 +728,10 @@ def _ratios(r: dict) -> dict:
         out['lockstep_over_physics'] = round(lo / ph, 2)
     if cl and ph:
         out['closed_loop_over_physics'] = round(cl / ph, 2)
+    hw = _get(r, 'hardware', 'one', 'cpu_graph_pct')
+    floor = _get(r, 'hardware', 'one', 'bare', 'cpu_pct')
+    if hw and floor:
+        out['hardware_one_cpu_over_bare'] = round(hw / floor, 2)
     bare = _get(r, 'twin', 'lockstep_bare', 'rtf')
     if bare and ph:
         # the lockstep twin with free control maths: physics plus rclpy's bare tick
@@ -738,6 +766,10 @@ def _print(r: dict) -> None:
                   f'{d.get("simulators_max_gap_ms")}) {d["cpu_pct"]}')
         elif d:
             print(f'  hardware {layout}: {d["error"]}')
+    d = _get(r, 'hardware', 'one', 'bare')
+    if d:
+        print('  hardware bare floor ' + (d['error'] if 'error' in d else
+              f"CPU {d['cpu_pct']} % {d['threads_pct']}"))
     for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
                 'closed_loop', 'physics', 'lockstep_bare'):
         d = _get(r, 'twin', key)
@@ -793,6 +825,14 @@ def markdown(r: dict) -> str:
                        + procs + ' |')
         elif d:
             out.append(f"| {layout} | {d['error']} | | | | | |")
+    d = _get(r, 'hardware', 'one', 'bare')
+    if d and 'error' not in d:
+        threads = ', '.join(f'{k} {v}' for k, v in d['threads_pct'].items())
+        ticks = int(d['per_s']['foot_positions'] * d['seconds'])
+        out.append(f"| bare floor, one process | {ticks} | | | {d['cpu_pct']} | | "
+                   f'threads: {threads} |')
+    elif d:
+        out.append(f"| bare floor, one process | {d['error']} | | | | | |")
     out += ['', '| twin | RTF | ticks | missed | late steps | stance / flight (s) | '
             'two-leg landings |', '|---|---|---|---|---|---|---|']
     for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
@@ -867,7 +907,8 @@ def run(args) -> int:
                     progress.step(f'hardware: {layout} process' +
                                   ('' if layout == 'one' else 'es'))
                     r['hardware'][layout] = _guarded(_hardware, layout,
-                                                     SECONDS['hardware'][q], tmp, progress)
+                                                     SECONDS['hardware'][q], tmp, progress,
+                                                     SECONDS['hardware_bare'][q])
             if 'twin' in only:
                 r['twin'] = _guarded(_twin, bool(args.quick), tmp, progress)
             if 'recorder' in only:
