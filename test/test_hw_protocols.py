@@ -316,6 +316,34 @@ def test_witmotion_mounting_rotation_rep103():
     np.testing.assert_allclose(m.apply(s2).quat, [0.0, 0.0, 0.0, 1.0], atol=1e-12)
 
 
+def test_witmotion_default_mounting_gives_what_the_rotation_would():
+    # The default (no rotation) takes a shortcut; it must agree with the general path.
+    fast = wit.Mounting()
+    general = wit.Mounting()
+    general.identity = False
+    assert fast.identity
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)                        # either sign of w
+        s = wit.ImuSample(rng.normal(size=3), rng.normal(size=3), q, 7, 21.5)
+        a, b = fast.apply(s), general.apply(s)
+        np.testing.assert_allclose(a.quat, b.quat, rtol=0, atol=1e-15)
+        assert a.quat[3] >= 0
+        np.testing.assert_array_equal(a.accel, b.accel)
+        np.testing.assert_array_equal(a.gyro, b.gyro)
+        assert (a.stamp_ns, a.temperature) == (7, 21.5)
+
+
+def test_witmotion_frame_decoders_equal_the_array_formulas():
+    for values in ((0, 0, 0, 0), (32767, -32768, 1234, 2500), (-1, 1, -7, 0)):
+        f = wit.Frame(wit.ACC, values)
+        raw = np.array(values[:3], dtype=float)
+        np.testing.assert_array_equal(wit.frame_accel(f), raw / 32768.0 * 16.0 * wit.G)
+        np.testing.assert_array_equal(wit.frame_gyro(f), np.radians(raw / 32768.0 * 2000.0))
+        np.testing.assert_array_equal(wit.frame_angles(f), np.radians(raw / 32768.0 * 180.0))
+
+
 def test_witmotion_config_commands():
     cmds = wit.configure_commands(200.0, 921600)
     assert cmds[0] == H('FF AA 69 88 B5')

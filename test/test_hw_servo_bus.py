@@ -388,3 +388,16 @@ def test_each_feetech_error_bit_decoded_from_the_bus(bit, name):
     finally:
         bus.close()
         sim.close()
+
+
+def test_q_to_ticks_is_the_array_formula_rounded_half_to_even():
+    m = sb.ServoMap(load_robot_config())
+    rng = np.random.default_rng(1)
+    qs = [rng.uniform(-4.0, 4.0, (4, 3)) for _ in range(500)]
+    # exact halves: rint and round() both go to the even tick
+    qs.append((m.zero + (np.arange(12) + 0.5) / (m.direction * m.tpr)).reshape(4, 3))
+    for q in qs:
+        qc = np.clip(q.reshape(-1), m.q_low, m.q_high)
+        ref = np.clip(np.rint(m.center + m.direction * m.tpr * (qc - m.zero)), 0,
+                      m.table.max_ticks).astype(np.int64)
+        np.testing.assert_array_equal(m.q_to_ticks(q), ref)

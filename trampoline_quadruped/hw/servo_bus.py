@@ -153,12 +153,20 @@ class ServoMap:
         self.zero = np.array([c.zero_offset for c in cal], dtype=float)
         self.q_low = self.kin.q_low.reshape(-1)
         self.q_high = self.kin.q_high.reshape(-1)
+        # The same per joint as plain floats: the 200 Hz paths (q_to_ticks here, the
+        # driver's joint states) do 12 scalar operations each, cheaper than numpy's calls.
+        self.scale = (self.direction * self.tpr).tolist()      # ticks per rad, signed
+        self._per_joint = list(zip(self.q_low.tolist(), self.q_high.tolist(),
+                                   self.center.tolist(), self.scale, self.zero.tolist()))
 
     def q_to_ticks(self, q) -> np.ndarray:
         """Joint angles (4, 3) rad -> ticks (12,) int64, after the joint limits."""
-        q = np.clip(as_leg_array(q, 'joint angles').reshape(-1), self.q_low, self.q_high)
-        t = self.center + self.direction * self.tpr * (q - self.zero)
-        return np.clip(np.rint(t), 0, self.table.max_ticks).astype(np.int64)
+        flat = as_leg_array(q, 'joint angles').reshape(-1).tolist()
+        top = self.table.max_ticks
+        # clip to the joint limits, calibrate, round half to even (as numpy's rint), clip
+        return np.array([min(max(round(c + k * (min(max(v, lo), hi) - z)), 0), top)
+                         for v, (lo, hi, c, k, z) in zip(flat, self._per_joint)],
+                        dtype=np.int64)
 
     def ticks_to_q(self, ticks) -> np.ndarray:
         """Ticks (12,) -> joint angles (4, 3) rad."""

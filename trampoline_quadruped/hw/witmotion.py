@@ -132,19 +132,21 @@ class ImuSample:
     temperature: float = float('nan')
 
 
+# The frame decoders run for every sample in the reader thread: per-element float maths
+# and one array each (the same IEEE operations, in the same order, as the array forms).
 def frame_accel(f: Frame) -> np.ndarray:
     """0x51 frame -> acceleration in m/s^2, shape (3,)."""
-    return np.array(f.values[:3], dtype=float) / 32768.0 * 16.0 * G
+    return np.array([v / 32768.0 * 16.0 * G for v in f.values[:3]])
 
 
 def frame_gyro(f: Frame) -> np.ndarray:
     """0x52 frame -> angular rate in rad/s, shape (3,)."""
-    return np.radians(np.array(f.values[:3], dtype=float) / 32768.0 * 2000.0)
+    return np.array([math.radians(v / 32768.0 * 2000.0) for v in f.values[:3]])
 
 
 def frame_angles(f: Frame) -> np.ndarray:
     """0x53 frame -> roll, pitch, yaw in rad, shape (3,)."""
-    return np.radians(np.array(f.values[:3], dtype=float) / 32768.0 * 180.0)
+    return np.array([math.radians(v / 32768.0 * 180.0) for v in f.values[:3]])
 
 
 def frame_quat_raw(f: Frame) -> np.ndarray:
@@ -162,7 +164,7 @@ def frame_quat(f: Frame) -> np.ndarray:
 
 def quat_angle(a: np.ndarray, b: np.ndarray) -> float:
     """Rotation angle (rad, 0..pi) between two unit (x, y, z, w) quaternions."""
-    d = abs(float(np.dot(a, b)))
+    d = abs(sum(x * y for x, y in zip(a, b)))
     return 2.0 * math.acos(min(1.0, d))
 
 
@@ -271,12 +273,12 @@ class BurstAssembler:
 
     def _checked_quat(self, f: Frame, angles: Optional[Frame]) -> Optional[np.ndarray]:
         """Return the unit quaternion of a 0x59 frame, or None (counted) if implausible."""
-        q = frame_quat_raw(f)
-        n = float(np.linalg.norm(q))
+        w, x, y, z = (v / 32768.0 for v in f.values)
+        n = math.sqrt(x * x + y * y + z * z + w * w)
         if not abs(n - 1.0) <= self.quat_norm_tol:
             self.rejected_norm += 1
             return None
-        q = q / n
+        q = np.array([x / n, y / n, z / n, w / n])
         if angles is not None:
             self.compared += 1
             q_angles = np.asarray(rpy_to_quat(*frame_angles(angles)), dtype=float)
@@ -456,8 +458,18 @@ class Mounting:
                 raise ValueError('mounting angles must be finite')
         self.q = np.asarray(rpy_to_quat(roll, pitch, yaw), dtype=float)
         self.R = quat_to_matrix(self.q)
+        #: no rotation (the default mounting): only the orientation's sign and norm change
+        self.identity = roll == 0.0 and pitch == 0.0 and yaw == 0.0
 
     def apply(self, s: ImuSample) -> ImuSample:
+        if self.identity:
+            x, y, z, w = s.quat.tolist()
+            n = math.sqrt(x * x + y * y + z * z + w * w)
+            if w < 0:
+                n = -n
+            return ImuSample(accel=s.accel, gyro=s.gyro,
+                             quat=np.array([x / n, y / n, z / n, w / n]),
+                             stamp_ns=s.stamp_ns, temperature=s.temperature)
         q = quat_mul(s.quat, quat_conj(self.q))
         if q[3] < 0:
             q = -q
