@@ -21,11 +21,10 @@ import pstats
 import sys
 import time
 
-from geometry_msgs.msg import Point32, PolygonStamped
+from geometry_msgs.msg import PolygonStamped
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 
@@ -60,18 +59,18 @@ def _controller(sim: bool):
 def callbacks(ticks: int) -> None:
     nodes = _controller(False)
     mux = nodes[3]
+    # The bytes the drivers, sim_bridge and the generators send (ros/cdr.py encoders): an
+    # rclpy-serialized JointState leaves its padding bytes undefined, which the decoders'
+    # fast path does not take for the same layout, so it would measure the slow path.
+    enc_c, enc_i = cdr.JointStateEncoder(LEGS), cdr.ImuEncoder('imu_link')
+    enc_p = cdr.PolygonEncoder('base_link')
     msgs = []
     for k in range(ticks):
-        stamp = cdr.split_ns(10**9 + k * DT_NS)
-        c = JointState()
-        c.header.stamp.sec, c.header.stamp.nanosec = stamp
-        c.name, c.position = list(LEGS), [_down(k)] * 4
-        m = Imu()
-        m.header.stamp, m.header.frame_id, m.orientation.w = c.header.stamp, 'imu_link', 1.0
-        p = PolygonStamped()
-        p.header.stamp, p.header.frame_id = c.header.stamp, 'base_link'
-        p.polygon.points = [Point32(x=0.2, y=0.1, z=-0.19) for _ in range(4)]
-        msgs.append((serialize_message(c), serialize_message(m), serialize_message(p)))
+        sec, nsec = cdr.split_ns(10**9 + k * DT_NS)
+        msgs.append((enc_c.encode(sec, nsec, [_down(k)] * 4),
+                     enc_i.encode(sec, nsec, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
+                                  (0.0, 0.0, 9.81)),
+                     enc_p.encode(sec, nsec, [0.2, 0.1, -0.19] * 4)))
 
     def run():
         for c, m, p in msgs:

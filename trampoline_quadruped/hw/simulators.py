@@ -444,12 +444,15 @@ class ServoBusSimulator(PtyDevice):
         with self._lk:
             dt = 0.0 if self._last_t is None else t - self._last_t
             self._last_t = t
+            lim = self.max_speed * dt
+            torque = self.table.torque_addr
             for sid, r in self.regs.items():
-                if not r[self.table.torque_addr]:
+                if not r[torque]:
                     continue
                 pos = self._state(sid).position
                 err = self.goal(sid) - pos
-                step = float(np.clip(err, -self.max_speed * dt, self.max_speed * dt))
+                # plain min/max: numpy's clip on one number was most of this 500 Hz loop
+                step = float(min(max(err, -lim), lim))
                 self._set_present(sid, pos + step, step / dt if dt > 0 else 0.0)
 
     def _status(self, sid: int, params: bytes = b'') -> None:
