@@ -250,6 +250,28 @@ def test_joint_state_decoder_fast_path_equals_full_decode():
         dec.decode(data[:-40])             # same names bytes, positions cut off
 
 
+def test_joint_state_decoder_fast_path_takes_rclpys_own_bytes():
+    # Fast CDR leaves the padding between strings undefined and rclpy's serialized
+    # JointState has 8 bytes past its end: the same layout must still be read fast.
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from trampoline_quadruped.recording.cdr import JointStateDecoder
+    dec = JointStateDecoder()
+    learned = []
+    learn = dec._learn
+    dec._learn = lambda *a: (learned.append(1), learn(*a))
+    msg = JointState()
+    msg.name = ['LF', 'RF', 'LH', 'RH']
+    for k in range(20):
+        msg.header.stamp.sec = k
+        msg.position = [float(k % 2), 0.0, 1.0, 0.5 * k]
+        data = serialize_message(msg)
+        assert dec.decode(data) == decode_joint_state(data)
+    assert len(learned) == 1
+    msg.name = ['LF', 'RF', 'LH', 'XX']              # another layout: learned anew
+    assert dec.decode(serialize_message(msg))[2] == msg.name and len(learned) == 2
+
+
 def test_builder_inlined_math_equals_joint_transforms_for_general_joints():
     text = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
     <joint name="j1" type="revolute"><parent link="a"/><child link="b"/>

@@ -259,14 +259,18 @@ class JointStateDecoder:
     :func:`decode_joint_state` with a fast path for a publisher that repeats its layout.
 
     The whole layout of the last message is kept (frame_id and names as bytes, the three
-    array lengths, the total size); a message of the same size with the same bytes up to the
-    positions and the same three lengths is read with one precompiled ``struct``. Anything
-    else takes the full decoder (same results, same errors), which learns the new layout.
-    The names list of the fast path is the same object each time: do not change it.
+    array lengths, the size); a message at least that long with the same frame_id and names
+    and the same three lengths is read with one precompiled ``struct``. The names are
+    compared as one block first (the project's encoders write zero padding), else string by
+    string without the alignment padding between them, which Fast CDR leaves undefined
+    (rclpy's serialized JointState also carries 8 bytes past its end). Anything else takes
+    the full decoder (same results, same errors), which learns the new layout. The names
+    list of the fast path is the same object each time: do not change it.
     """
 
     def __init__(self):
         self._key = b''
+        self._segments: Tuple[Tuple[int, bytes], ...] = ()   # the key without its padding
         self._size = 0
         self._off = 0
         self._body: Optional[struct.Struct] = None
@@ -275,8 +279,9 @@ class JointStateDecoder:
 
     def decode(self, buf) -> Tuple[int, int, List[str], tuple, tuple, tuple]:
         key = self._key
-        if (key and len(buf) == self._size and buf[0] == 0 and buf[1] == 1
-                and buf[12:12 + len(key)] == key):
+        if (key and len(buf) >= self._size and buf[0] == 0 and buf[1] == 1
+                and (buf[12:12 + len(key)] == key
+                     or all(buf[o:o + len(k)] == k for o, k in self._segments))):
             sec, nsec = _LE.unpack_from(buf, 4)
             v = self._body.unpack_from(buf, self._off)
             n0, n1, n2 = self._counts
@@ -293,7 +298,19 @@ class JointStateDecoder:
         r = CdrReader(buf)
         r.stamp()
         r.string()
-        r.strings()
+        segments = [[12, r.tell()]]                  # frame_id: length, characters, NUL
+
+        def read(field):                             # a field's bytes, without the padding
+            start = r.tell() + align_pad(r.tell() - 4, 4)
+            value = field()
+            if start == segments[-1][1]:
+                segments[-1][1] = r.tell()
+            else:
+                segments.append([start, r.tell()])
+            return value
+
+        for _ in range(read(lambda: r.sequence_length(5))):   # the names' count, each name
+            read(r.string)
         names_end = r.tell()
         start = names_end + align_pad(names_end - 4, 4)       # the struct starts at a count
         fmt, off = ['<'], start
@@ -306,6 +323,7 @@ class JointStateDecoder:
                 fmt.append((f'{pad}x' if pad else '') + f'{len(arr)}d')
                 off += pad + 8 * len(arr)
         self._key, self._size = bytes(buf[12:names_end]), off
+        self._segments = tuple((a, bytes(buf[a:e])) for a, e in segments)
         self._off = start
         self._body = struct.Struct(''.join(fmt))
         self._counts = tuple(len(a) for a in out[3:])
