@@ -142,6 +142,13 @@ def test_the_bare_hardware_floor_moves_every_stream_against_the_simulated_device
     for s in sims:
         s.start()
     bare = None
+
+    def open_ports():
+        ports = {os.path.realpath(s.path) for s in sims}
+        return [fd for fd in os.listdir('/proc/self/fd')
+                if os.path.realpath(f'/proc/self/fd/{fd}') in ports]
+
+    before = open_ports()                  # the simulators' own (each keeps its slave open)
     try:
         bare = BareHardware({'imu': sims[0].path, 'feet': sims[1].path,
                              'servos': sims[2].path})
@@ -149,8 +156,10 @@ def test_the_bare_hardware_floor_moves_every_stream_against_the_simulated_device
     finally:
         if bare is not None:
             bare.close()
+        left_open = set(open_ports()) - set(before)
         for s in sims:
             s.close()
+    assert not left_open                   # close() closed its three ports
     rates = out['per_s']
     # one IMU sample, one foot-switch read of five frames and one bus tick every 5 ms, and
     # the mux's answer to each IMU sample (halved: a busy test machine)

@@ -173,9 +173,11 @@ class BareHardware:
         answer = READ_IDS * dynamixel.status_bytes(t.present_size)
         self._threads = [
             self._reader('imu', ports['imu'], IMU_BURST, self.pub_imu, 'imu'),
-            self._reader('feet', ports['feet'], FEET_WAKE, None, 'feet'),
-            threading.Thread(target=self._bus, args=(_open_raw(ports['servos'], answer),),
-                             name='bus', daemon=True)]
+            self._reader('feet', ports['feet'], FEET_WAKE, None, 'feet')]
+        bus_fd = _open_raw(ports['servos'], answer)
+        self._fds.append(bus_fd)
+        self._threads.append(threading.Thread(target=self._bus, args=(bus_fd,), name='bus',
+                                              daemon=True))
 
     # -- threads ---------------------------------------------------------------------------
     def _reader(self, name: str, path: str, vmin: int, pub, template: str):
@@ -196,7 +198,6 @@ class BareHardware:
         return threading.Thread(target=run, name=name, daemon=True)
 
     def _bus(self, fd: int) -> None:
-        self._fds.append(fd)
         self.tids['bus'] = threading.get_native_id()
         poller = select.poll()
         poller.register(fd, select.POLLIN)
@@ -281,11 +282,16 @@ class BareHardware:
     def close(self) -> None:
         import rclpy
         self.stop.set()
-        for fd in self._fds:       # the readers blocked in read() are daemon threads
-            try:
-                termios.tcflush(fd, termios.TCIOFLUSH)
-            except (OSError, termios.error):
-                pass
+        # The readers leave their blocking read() with the device's next message (5 ms);
+        # a port is closed only once its thread is out (never under a read in progress).
+        for th, fd in zip(self._threads, self._fds):
+            if th.ident is not None:
+                th.join(0.5)
+            if not th.is_alive():
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
         self.executor.shutdown()
         for n in self.nodes:
             n.destroy_node()
