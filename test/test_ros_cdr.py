@@ -245,3 +245,33 @@ def test_fast_decoders_agree_with_the_full_ones_on_damaged_streams(edits):
         for buf in (good, bad, good):            # learn, a damaged one, the layout again
             for fast, full in pairs:
                 assert _outcome(fast, buf) == _outcome(full, buf)
+
+
+def test_imu_tick_decodes_a_sample_once_for_the_nodes_of_a_thread(monkeypatch):
+    import threading
+
+    from trampoline_quadruped.core.attitude import quat_to_rpy
+    from trampoline_quadruped.ros import conversions
+    calls = []
+    real = conversions.quat_to_rpy
+    monkeypatch.setattr(conversions, 'quat_to_rpy', lambda q: (calls.append(q), real(q))[1])
+    enc = cdr.ImuEncoder('imu_link')
+    q = (0.0, 0.0998, 0.0, 0.995)
+    a = enc.encode(1, 2, q, (0.1, 0.2, 0.3), (0.0, 0.0, 9.8))
+    for _ in range(4):                       # the four controller nodes, equal bytes
+        t = conversions.imu_tick(bytes(a))
+    assert len(calls) == 1
+    assert t.stamp_ns == 1_000_000_002 and t.gyro == (0.1, 0.2, 0.3) and t.gyro_finite
+    assert t.rpy == quat_to_rpy(q) and t.rpy_error == ''
+    b = enc.encode(1, 7, q, (float('nan'), 0.0, 0.0), (0.0, 0.0, 9.8))
+    assert not conversions.imu_tick(b).gyro_finite and len(calls) == 2
+    bad = conversions.imu_tick(enc.encode(1, 8, (0.0, 0.0, 0.0, 0.0), (0.0,) * 3, (0.0,) * 3))
+    assert bad.rpy is None and 'zero norm' in bad.rpy_error
+    for _ in range(2):                       # malformed: raised to every node that asks
+        with pytest.raises(ValueError):
+            conversions.imu_tick(a[:20])
+    seen = []                                # another thread decodes for itself
+    th = threading.Thread(target=lambda: seen.append(conversions.imu_tick(a)))
+    th.start()
+    th.join()
+    assert seen[0] == t and len(calls) == 4

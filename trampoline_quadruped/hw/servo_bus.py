@@ -161,7 +161,9 @@ class ServoMap:
 
     def q_to_ticks(self, q) -> np.ndarray:
         """Joint angles (4, 3) rad -> ticks (12,) int64, after the joint limits."""
-        flat = as_leg_array(q, 'joint angles').reshape(-1).tolist()
+        return self._ticks(as_leg_array(q, 'joint angles').reshape(-1).tolist())
+
+    def _ticks(self, flat: List[float]) -> np.ndarray:
         top = self.table.max_ticks
         # clip to the joint limits, calibrate, round half to even (as numpy's rint), clip
         return np.array([min(max(round(c + k * (min(max(v, lo), hi) - z)), 0), top)
@@ -183,8 +185,8 @@ class ServoMap:
 
         :raises ValueError: on a wrong shape or non-finite input.
         """
-        ik = self.kin.inverse(as_leg_array(feet, 'foot positions'))
-        return self.q_to_ticks(ik.q), ik
+        ik = self.kin.inverse(feet)               # validates the feet; its angles are finite
+        return self._ticks(ik.q.reshape(-1).tolist()), ik
 
 
 # --- torque latch --------------------------------------------------------------------------

@@ -54,11 +54,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
 
-from ..core.attitude import quat_to_rpy
 from ..core.mux import FootMux as CoreMux, INPUTS, MuxParams, TickAssembler
 from ..ros import cdr
 from ..ros import diagnostics as diag
-from ..ros.conversions import RawDecoders
+from ..ros.conversions import imu_tick, RawDecoders
 from ..ros.params import ParamBinding
 from ..ros.qos import (BALANCE_OFFSETS, FOOT_CONTACTS, FOOT_POSITIONS, GAIT_FEET, IMU,
                        MOTION_OFFSETS, RELIABLE, SENSOR)
@@ -101,6 +100,7 @@ class FootMux(Node):
     def __init__(self, **kwargs):
         super().__init__('foot_mux', **kwargs)
         self.binding = ParamBinding(self, 'foot_mux', self._params_changed)
+        self._clock_handle = self.get_clock().handle
         self.robot = robot_from_values(self.binding.values)
         self.core = CoreMux(MuxParams.from_dict(self.binding.values), self.robot)
         self.assembler = TickAssembler()
@@ -153,7 +153,11 @@ class FootMux(Node):
         return timer
 
     def _now_ns(self) -> int:
-        return self.get_clock().now().nanoseconds
+        # The node clock's own reading (sim time too), without rclpy's Time object: this
+        # runs five times a tick (measured 2.3 against 1.0 us a call).
+        h = self._clock_handle
+        with h:
+            return h.get_now().nanoseconds
 
     def _all_seen(self) -> bool:
         seen = all(v is not None for v in self.last_rx_ns.values())
@@ -250,9 +254,11 @@ class FootMux(Node):
         self.last_rx_ns['imu'] = self._now_ns()
         stamp_ns = None
         try:
-            sec, nsec, quat, _, _ = self._decode.imu_message(buf)
-            stamp_ns = cdr.stamp_ns(sec, nsec)
-            self.rpy = quat_to_rpy(quat)
+            t = imu_tick(buf)         # decoded once for the controller nodes of a process
+            stamp_ns = t.stamp_ns
+            if t.rpy is None:
+                raise ValueError(t.rpy_error)
+            self.rpy = t.rpy
         except ValueError as exc:
             self.counters['imu_rejected'] += 1
             self.rpy = (float('nan'),) * 3

@@ -1,6 +1,7 @@
 """Message <-> numpy conversions for the topic contract (no math beyond repacking)."""
 import math
-from typing import Dict, List, Optional, Sequence, Tuple
+import threading
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point32, PolygonStamped
@@ -8,6 +9,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from . import cdr
+from ..core.attitude import quat_to_rpy
 from ..core.legs import LEGS
 
 
@@ -193,4 +195,55 @@ def _leg_positions(names: Sequence[str]) -> List[int]:
         if leg not in where:
             raise ValueError(f'leg {leg} missing from foot contacts')
         out.append(where[leg])
+    return out
+
+
+class ImuTick(NamedTuple):
+    """One serialized ``/imu/data`` sample, decoded, with its attitude (:func:`imu_tick`)."""
+
+    stamp_ns: int
+    quat: tuple
+    gyro: tuple
+    gyro_finite: bool
+    #: (roll, pitch, yaw) rad, or None with ``rpy_error`` (a non-finite or zero quaternion)
+    rpy: Optional[Tuple[float, float, float]]
+    rpy_error: str
+
+
+_imu_ticks = threading.local()
+
+
+def imu_tick(buf) -> ImuTick:
+    """
+    Decode a serialized Imu and its roll, pitch, yaw once for all the nodes of a thread.
+
+    The four controller nodes of one process receive the same sample on one executor: the
+    first decodes it (``ros/cdr.py``'s fast path) and converts the attitude, the others get
+    the same result for the same bytes. The checks stay the callers' (``gyro_finite``,
+    ``rpy`` None with ``rpy_error``), so each node rejects what it rejected before.
+
+    :raises ValueError: on a malformed message (every time it is asked).
+    """
+    cache = _imu_ticks.__dict__
+    if cache.get('buf') == buf:
+        out = cache['out']
+    else:
+        dec = cache.get('decoder')
+        if dec is None:
+            dec = cache['decoder'] = cdr.ImuDecoder()
+        try:
+            sec, nsec, quat, gyro, _ = dec.decode(buf)
+        except ValueError as exc:
+            out = exc
+        else:
+            try:
+                rpy, why = quat_to_rpy(quat), ''
+            except ValueError as exc:
+                rpy, why = None, str(exc)
+            out = ImuTick(cdr.stamp_ns(sec, nsec), quat, gyro,
+                          math.isfinite(gyro[0]) and math.isfinite(gyro[1])
+                          and math.isfinite(gyro[2]), rpy, why)
+        cache['buf'], cache['out'] = buf, out
+    if isinstance(out, ValueError):
+        raise ValueError(str(out))
     return out

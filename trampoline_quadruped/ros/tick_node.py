@@ -17,10 +17,9 @@ from sensor_msgs.msg import Imu, JointState
 
 from . import cdr
 from . import diagnostics as diag
-from .conversions import RawDecoders
+from .conversions import imu_tick, RawDecoders
 from .params import ParamBinding
 from .qos import FOOT_CONTACTS, IMU, RELIABLE, SENSOR
-from ..core.attitude import quat_to_rpy
 
 
 class TickNode(Node):
@@ -105,8 +104,12 @@ class TickNode(Node):
 
     def _on_imu(self, buf: bytes) -> None:
         try:
-            stamp_ns, quat, gyro = self._decode.imu(buf)
-            rpy = quat_to_rpy(quat)
+            t = imu_tick(buf)         # decoded once for the controller nodes of a process
+            if not t.gyro_finite:
+                raise ValueError('non-finite angular velocity')
+            if t.rpy is None:
+                raise ValueError(t.rpy_error)
+            stamp_ns, rpy, gyro = t.stamp_ns, t.rpy, t.gyro
         except ValueError as exc:
             self.counters['imu_rejected'] += 1
             self.last_error = f'IMU sample rejected: {exc}'
