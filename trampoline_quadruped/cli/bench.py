@@ -42,7 +42,7 @@ SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
 CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
 #: seconds per measurement: (quick, full)
 SECONDS = {
-    'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (3.0, 20.0),
+    'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (2.0, 20.0),
     'lockstep': (6.0, 20.0),
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
     'recorder': (2.0, 10.0),
@@ -373,7 +373,7 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress,
 def _hardware_bare(seconds: float, tmp: Path, progress: Progress, ports: Path) -> dict:
     """Measure the one-process hardware path's bare floor on the same simulated devices."""
     out = tmp / 'hw-bare.json'
-    warm = 1.5
+    warm = 1.0 if seconds < 10 else 2.0
     bare = _spawn([sys.executable, '-m', 'trampoline_quadruped.cli.bench_hw_bare',
                    '--ports-yaml', str(ports), '--seconds', str(seconds), '--warm', str(warm),
                    '--json', str(out)], tmp / 'hw-bare.log')
@@ -436,7 +436,8 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
         return {'error': 'the device simulators did not start'}
     time.sleep(0.5)
     summary = tmp / f'hw-{layout}.json'
-    warm = 6.0
+    # the graph's start-up; nine processes take the full 6 s (--quick: 6 s runs)
+    warm = 4.5 if seconds < 10 and layout == 'one' else 6.0
     cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
            'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
            '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
