@@ -154,7 +154,7 @@ class FootMux(Node):
 
     def _now_ns(self) -> int:
         # The node clock's own reading (sim time too), without rclpy's Time object: this
-        # runs five times a tick (measured 2.3 against 1.0 us a call).
+        # runs five or six times a tick (measured 2.3 against 1.0 us a call).
         h = self._clock_handle
         with h:
             return h.get_now().nanoseconds
