@@ -275,3 +275,23 @@ def test_imu_tick_decodes_a_sample_once_for_the_nodes_of_a_thread(monkeypatch):
     th.start()
     th.join()
     assert seen[0] == t and len(calls) == 4
+
+
+def test_contacts_tick_decodes_once_and_gives_each_node_its_own_array(monkeypatch):
+    from trampoline_quadruped.core.legs import LEGS
+    from trampoline_quadruped.ros import conversions
+    calls = []
+    real = conversions.RawDecoders.contacts
+    monkeypatch.setattr(conversions.RawDecoders, 'contacts',
+                        lambda self, b: (calls.append(1), real(self, b))[1])
+    buf = cdr.JointStateEncoder(LEGS).encode(3, 4, [1.0, 0.0, 1.0, 0.0])
+    (s1, a1), (s2, a2) = conversions.contacts_tick(buf), conversions.contacts_tick(bytes(buf))
+    assert len(calls) == 1 and s1 == s2 == 3_000_000_004
+    assert a1.tolist() == a2.tolist() == [True, False, True, False] and a1 is not a2
+    a1[0] = False                                   # one node's copy is its own
+    assert conversions.contacts_tick(buf)[1][0]
+    missing = cdr.JointStateEncoder(('LF', 'RF', 'LH')).encode(3, 5, [1.0, 0.0, 1.0])
+    for _ in range(2):                              # the same error for every node
+        with pytest.raises(ValueError, match='RH missing'):
+            conversions.contacts_tick(missing)
+    assert len(calls) == 2

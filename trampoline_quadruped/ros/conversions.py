@@ -210,7 +210,45 @@ class ImuTick(NamedTuple):
     rpy_error: str
 
 
-_imu_ticks = threading.local()
+#: per thread: the last message of each kind and what decoding it gave (:func:`_once`)
+_shared = threading.local()
+
+
+def _once(kind: str, buf, decode):
+    """
+    ``decode(decoders, buf)`` once per message for every node of the thread that asks.
+
+    The nodes of one process get the same sample on one executor (the same bytes, one
+    bytes object each): the first call decodes it, the others get its result, or its
+    ValueError raised again. ``decoders`` is the thread's own :class:`RawDecoders`.
+    """
+    cache = _shared.__dict__
+    slot = cache.get(kind)
+    if slot is not None and slot[0] == buf:
+        out = slot[1]
+    else:
+        dec = cache.get('decoders')
+        if dec is None:
+            dec = cache['decoders'] = RawDecoders()
+        try:
+            out = decode(dec, buf)
+        except ValueError as exc:
+            out = exc
+        cache[kind] = (buf, out)
+    if isinstance(out, ValueError):
+        raise ValueError(str(out))
+    return out
+
+
+def _imu_tick(dec: 'RawDecoders', buf) -> 'ImuTick':
+    sec, nsec, quat, gyro, _ = dec.imu_message(buf)
+    try:
+        rpy, why = quat_to_rpy(quat), ''
+    except ValueError as exc:
+        rpy, why = None, str(exc)
+    return ImuTick(cdr.stamp_ns(sec, nsec), quat, gyro,
+                   math.isfinite(gyro[0]) and math.isfinite(gyro[1]) and math.isfinite(gyro[2]),
+                   rpy, why)
 
 
 def imu_tick(buf) -> ImuTick:
@@ -224,26 +262,17 @@ def imu_tick(buf) -> ImuTick:
 
     :raises ValueError: on a malformed message (every time it is asked).
     """
-    cache = _imu_ticks.__dict__
-    if cache.get('buf') == buf:
-        out = cache['out']
-    else:
-        dec = cache.get('decoder')
-        if dec is None:
-            dec = cache['decoder'] = cdr.ImuDecoder()
-        try:
-            sec, nsec, quat, gyro, _ = dec.decode(buf)
-        except ValueError as exc:
-            out = exc
-        else:
-            try:
-                rpy, why = quat_to_rpy(quat), ''
-            except ValueError as exc:
-                rpy, why = None, str(exc)
-            out = ImuTick(cdr.stamp_ns(sec, nsec), quat, gyro,
-                          math.isfinite(gyro[0]) and math.isfinite(gyro[1])
-                          and math.isfinite(gyro[2]), rpy, why)
-        cache['buf'], cache['out'] = buf, out
-    if isinstance(out, ValueError):
-        raise ValueError(str(out))
-    return out
+    return _once('imu', buf, _imu_tick)
+
+
+def contacts_tick(buf) -> Tuple[int, np.ndarray]:
+    """
+    :meth:`RawDecoders.contacts` once per ``/foot_contacts`` message for a thread's nodes.
+
+    Each caller gets its own copy of the contacts array (the generators and the run
+    monitor keep theirs).
+
+    :raises ValueError: as :func:`contacts_from_raw` (every time it is asked).
+    """
+    stamp_ns, contacts = _once('contacts', buf, RawDecoders.contacts)
+    return stamp_ns, contacts.copy()

@@ -14,8 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
-from . import cdr
-from .conversions import RawDecoders
+from .conversions import contacts_tick, imu_tick
 from .qos import DIAGNOSTICS, FOOT_CONTACTS, IMU, RELIABLE
 from ..core.attitude import quat_to_rpy, quats_to_rpy
 from ..recording.timeseries import hold_contacts
@@ -34,7 +33,6 @@ class RunMonitor(Node):
         self.diag: Dict[str, Dict[str, str]] = {}
         self._wall0 = time.monotonic()
         self._rate_mark = (time.monotonic(), 0)
-        self._decode = RawDecoders()
         # Best effort like the publishers, but deep: the observer must not drop samples when
         # its process is busy printing or polling children.
         deep = QoSProfile(depth=2000, reliability=QoSReliabilityPolicy.BEST_EFFORT)
@@ -44,14 +42,14 @@ class RunMonitor(Node):
 
     def _on_imu(self, buf: bytes) -> None:
         try:
-            sec, nsec, quat, _, _ = self._decode.imu_message(buf)
+            t = imu_tick(buf)            # decoded once for the nodes of this process
         except ValueError:
             return
-        self.imu.append((cdr.stamp_ns(sec, nsec), *quat))
+        self.imu.append((t.stamp_ns, *t.quat))
 
     def _on_contacts(self, buf: bytes) -> None:
         try:
-            stamp_ns, c = self._decode.contacts(buf)
+            stamp_ns, c = contacts_tick(buf)
         except ValueError:
             return
         self.latest_contacts = c

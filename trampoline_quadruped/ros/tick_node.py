@@ -17,7 +17,7 @@ from sensor_msgs.msg import Imu, JointState
 
 from . import cdr
 from . import diagnostics as diag
-from .conversions import imu_tick, RawDecoders
+from .conversions import contacts_tick, imu_tick
 from .params import ParamBinding
 from .qos import FOOT_CONTACTS, IMU, RELIABLE, SENSOR
 
@@ -43,7 +43,6 @@ class TickNode(Node):
         self.contacts_seen = False
         self.contacts_stamp_ns = -1
         self._pending: Optional[tuple] = None      # an IMU tick waiting for its contacts
-        self._decode = RawDecoders()
         self.counters: Dict[str, int] = {'ticks': 0, 'imu_rejected': 0,
                                          'contacts_rejected': 0, 'compute_errors': 0,
                                          'no_contacts_yet': 0, 'contacts_late': 0}
@@ -80,7 +79,7 @@ class TickNode(Node):
 
     def _on_contacts(self, buf: bytes) -> None:
         try:
-            self.contacts_stamp_ns, self.contacts = self._decode.contacts(buf)
+            self.contacts_stamp_ns, self.contacts = contacts_tick(buf)   # once per process
             self.contacts_seen = True
         except ValueError as exc:
             self.counters['contacts_rejected'] += 1
