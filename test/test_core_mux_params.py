@@ -36,6 +36,21 @@ def test_sum_and_workspace_clamp():
     np.testing.assert_allclose(down, ROBOT.stance_z - 0.0125)
 
 
+def test_sum_and_clamp_equal_the_array_formula():
+    # step() sums and clamps in plain floats: the same numbers as numpy's clip of the sum
+    m = _mux()
+    rng = np.random.default_rng(5)
+    for _ in range(300):
+        g = ROBOT.nominal_stance + rng.normal(0.0, 0.03, (4, 3))
+        b, mo = rng.normal(0.0, 0.02, (4, 3)), rng.normal(0.0, 0.02, (4, 3))
+        total = g + b + mo
+        feet = np.clip(total, ROBOT.workspace_low, ROBOT.workspace_high)
+        out = m.step(g, b, mo, 0.0, 0.0)
+        np.testing.assert_array_equal(out.feet, feet)
+        np.testing.assert_array_equal(out.clamped, np.any(np.abs(feet - total) > 1e-12, axis=1))
+        assert out.feet.shape == (4, 3) and out.clamped.dtype == bool
+
+
 @pytest.mark.parametrize('inputs, rp, reason', [
     ((np.full((4, 3), np.nan), Z, Z), (0.0, 0.0), 'gait input'),
     ((Z, Z, None), (0.0, 0.0), 'motion input'),

@@ -55,6 +55,8 @@ class FootMux:
         self.robot = robot
         self.low = robot.workspace_low
         self.high = robot.workspace_high
+        # per coordinate as plain floats, leg by leg: step() runs every tick
+        self._bounds = list(zip(self.low.reshape(-1).tolist(), self.high.reshape(-1).tolist()))
         self.latched = False
         self.reason = ''
         #: ``time.monotonic_ns()`` of the latch (None: not latched): the host's steady
@@ -113,14 +115,20 @@ class FootMux:
         :returns: :class:`MuxOutput`; never raises on bad values (they latch the safe stance).
         """
         self.counters['ticks'] += 1
-        arrays = []
+        rows = []      # the inputs as 12 plain floats each (numpy's calls cost more here)
         for name, value in (('gait', gait), ('balance', balance), ('motion', motion)):
-            arr = np.asarray(value, dtype=float) if value is not None else None
-            if arr is None or arr.shape != (4, 3) or not np.isfinite(arr).all():
+            flat = None
+            if value is not None:
+                arr = np.asarray(value, dtype=float)
+                if arr.shape == (4, 3):
+                    flat = arr.reshape(-1).tolist()
+                    if not all(map(math.isfinite, flat)):
+                        flat = None
+            if flat is None:
                 self.counters['non_finite'] += 1
                 self.latch(f'{name} input missing, malformed or non-finite')
-                arr = np.zeros((4, 3))
-            arrays.append(arr)
+                flat = [0.0] * 12
+            rows.append(flat)
         if not (math.isfinite(roll) and math.isfinite(pitch)):
             self.counters['non_finite'] += 1
             self.latch('attitude non-finite')
@@ -130,12 +138,18 @@ class FootMux:
                        f'limit {math.degrees(self.params.tilt_limit):.1f} deg')
         if self.latched:
             return MuxOutput(self.safe_stance, True, np.zeros(4, dtype=bool), self.reason)
-        total = arrays[0] + arrays[1] + arrays[2]
-        feet = np.clip(total, self.low, self.high)
-        clamped = np.any(np.abs(feet - total) > 1e-12, axis=1)
-        if clamped.any():
+        feet, clamped = [], []
+        for k, (g, b, m, (lo, hi)) in enumerate(zip(*rows, self._bounds)):
+            total = g + b + m
+            f = min(max(total, lo), hi)        # np.clip: maximum(low) then minimum(high)
+            feet.append(f)
+            if k % 3 == 0:
+                clamped.append(False)
+            if abs(f - total) > 1e-12:
+                clamped[-1] = True
+        if any(clamped):
             self.counters['clamped'] += 1
-        return MuxOutput(feet, False, clamped)
+        return MuxOutput(np.array(feet).reshape(4, 3), False, np.array(clamped, dtype=bool))
 
 
 class TickAssembler:
