@@ -978,6 +978,10 @@ def _fsize_limit(limit: int):
     return preexec
 
 
+#: disk_full's segment length (wall time) on its tmpfs
+SEGMENT_S = 0.3
+
+
 def disk_full(quick: bool, workdir: Path) -> Result:
     """Fill the disk under the recorder mid-run (a 384 KiB tmpfs, else RLIMIT_FSIZE)."""
     mnt = Path(workdir) / 'full'
@@ -989,7 +993,10 @@ def disk_full(quick: bool, workdir: Path) -> Result:
         with Graph('sim') as g:
             seq = _Sequence(g)
             g.start_process('mcap_recorder', overrides={
-                'output': str(bag), 'max_duration': 1.0 if mounted else 0.0,
+                # segments rotate by wall time: 0.3 s lets several finish before the disk
+                # fills (with 1 s, a fast twin filled 384 KiB inside the first one: nothing
+                # finished to check, a third of the runs on this machine)
+                'output': str(bag), 'max_duration': SEGMENT_S if mounted else 0.0,
                 'flush_period': 0.5, 'topics': _recorder_topics()},
                 preexec_fn=None if mounted else _fsize_limit(384 << 10))
             check(g.wait(lambda: g.observer.count_subscribers('/imu/data') >= 6, 60),
@@ -1003,7 +1010,6 @@ def disk_full(quick: bool, workdir: Path) -> Result:
                            g.observer.statuses('mcap_recorder', t_wall)
                            if int(v.get('dropped_write_error', '0') or 0) > 0]
                 return bool(full)
-            t0 = g.sim_time_ns()
             check(g.wait(errored, 120), 'the disk never filled (no dropped_write_error)')
             full_at = g.sim_time_ns()
             g.run_sim(2.0)
@@ -1020,8 +1026,9 @@ def disk_full(quick: bool, workdir: Path) -> Result:
             gaps = _sequence_gaps(sequence)
             check(not gaps, f'{SEQUENCE_TOPIC} (reliable) has gaps inside the finished '
                   f'segments: {gaps}')
-            ok_end = max(complete) if complete else t0
-            seen = _observed_imu(g, min(complete) if complete else t0, ok_end)
+            check(complete, f'no finished segment with /imu/data before the disk filled '
+                  f'({len(done)} finished, {len(part)} open)')
+            seen = _observed_imu(g, min(complete), max(complete))
             inside = seen - complete        # best-effort QoS: the middleware's, in transit
             check(len(inside) <= 0.5 * len(seen), f'{len(inside)} IMU samples missing '
                   f'inside the finished segments ({_runs_ms(inside, min(complete))} ms)')
@@ -1031,7 +1038,8 @@ def disk_full(quick: bool, workdir: Path) -> Result:
     dropped = int(last[3].get('dropped_write_error', '0') or 0)
     level = {0: 'OK', 1: 'WARN', 2: 'ERROR'}.get(last[1], last[1])
     check(dropped > 0, 'no write error counted')
-    return Result('disk_full', 'disk full under the recorder', how + ', 1 s segments',
+    return Result('disk_full', 'disk full under the recorder',
+                  how + (f', {SEGMENT_S:g} s segments' if mounted else ''),
                   f'{level} `{last[2].replace(str(mnt), "<bag dir>")[:80]}` on /diagnostics; '
                   '`dropped_write_error` counts '
                   'every message from then on',
