@@ -47,7 +47,15 @@ def test_each_node_starts_and_stops_on_sigint_and_sigterm(tmp_path, ros_context)
         for i, (name, p) in enumerate(procs.items()):
             p.send_signal(signal.SIGINT if i % 2 == 0 else signal.SIGTERM)
         for name, p in procs.items():
-            out, _ = p.communicate(timeout=20)
+            try:
+                out, _ = p.communicate(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.send_signal(signal.SIGUSR1)          # its threads' stacks (faulthandler)
+                time.sleep(2.0)
+                p.kill()
+                out, _ = p.communicate(timeout=10)
+                raise AssertionError(f'{name} did not stop within 20 s of the signal; its '
+                                     f'output and stacks:\n{out[-6000:]}') from None
             assert p.returncode == 0, f'{name} exit {p.returncode}:\n{out}'
             assert 'Traceback' not in out, f'{name}:\n{out}'
     finally:
@@ -70,3 +78,26 @@ def test_bad_parameter_file_is_one_line_error_not_a_traceback(tmp_path):
                            capture_output=True, text=True, timeout=60)
         assert r.returncode == 2, r.stdout + r.stderr
         assert r.stderr.startswith('error: ') and 'Traceback' not in r.stderr, r.stderr
+
+
+def test_sigusr1_prints_the_python_stacks_and_the_node_runs_on(tmp_path, ros_context):
+    p = subprocess.Popen([str(BIN / 'gait_generator'), '--ros-args', '--params-file', HOPPING],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         text=True, env=dict(os.environ))
+    observer = Node('executables_usr1_observer', context=ros_context)
+    try:
+        end = time.monotonic() + 60.0
+        while time.monotonic() < end and 'gait_generator' not in observer.get_node_names():
+            time.sleep(0.2)
+        assert 'gait_generator' in observer.get_node_names()
+        p.send_signal(signal.SIGUSR1)
+        time.sleep(1.0)
+        assert p.poll() is None                      # still running
+        p.send_signal(signal.SIGINT)
+        out, _ = p.communicate(timeout=20)
+        assert p.returncode == 0, out
+        assert 'most recent call first' in out and 'in run_node' in out, out
+    finally:
+        observer.destroy_node()
+        if p.poll() is None:
+            p.kill()

@@ -8,6 +8,7 @@ loop of ``spin_once(0)`` calls was a fifth of a hardware run's main thread), whi
 loop. :class:`Spinner` runs it in slices; every node and ``trampoline run`` spin through
 it (:func:`spin_nodes`), checking their stop conditions between slices.
 """
+import faulthandler
 import gc
 import signal
 import sys
@@ -144,6 +145,10 @@ def run_node(factory: Callable, args=None) -> int:
 
     signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGINT, _term)
+    if hasattr(signal, 'SIGUSR1'):
+        # `kill -USR1 PID` prints every thread's Python stack to stderr: what a node that
+        # does not stop is waiting for (the executables test asks for it on a timeout)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
