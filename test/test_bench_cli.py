@@ -168,14 +168,15 @@ def test_the_bare_hardware_floor_moves_every_stream_against_the_simulated_device
     assert rates['bus_missing'] < rates['bus'] / 2, out        # the servos answered
     assert {'main', 'imu', 'feet', 'bus'} <= set(out['threads_pct']), out
     assert out['cpu_pct'] == pytest.approx(sum(out['threads_pct'].values()), abs=0.2)
+    assert out['cpu_pct'] <= 100.0 * os.cpu_count()            # per thread, not per process
 
 
 def test_the_bare_floor_names_a_ports_file_without_ports(tmp_path):
-    from trampoline_quadruped.cli import bench_hw_bare
+    from trampoline_quadruped.hw.simulators import read_ports_yaml
     p = tmp_path / 'ports.yaml'
     p.write_text('imu_driver:\n  ros__parameters: {port: /dev/null}\n')
     with pytest.raises(ValueError, match='foot_switch_driver'):
-        bench_hw_bare.ports_from_yaml(str(p))
+        read_ports_yaml(str(p))
     r = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.bench_hw_bare',
                         '--ports-yaml', str(p)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and 'no port for' in r.stderr

@@ -401,3 +401,17 @@ def test_q_to_ticks_is_the_array_formula_rounded_half_to_even():
         ref = np.clip(np.rint(m.center + m.direction * m.tpr * (qc - m.zero)), 0,
                       m.table.max_ticks).astype(np.int64)
         np.testing.assert_array_equal(m.q_to_ticks(q), ref)
+
+
+def test_joint_states_are_ticks_to_q_and_rate_of_the_servos_read():
+    m = sb.ServoMap(load_robot_config())
+    rng = np.random.default_rng(2)
+    present = rng.integers(1000, 3000, 12).astype(float)
+    present[[3, 7]] = np.nan                               # not read yet
+    vel, eff = rng.normal(0, 300, 12), rng.normal(0, 1, 12)
+    known, q, qd, effort = m.joint_states(present.tolist(), vel.tolist(), eff.tolist())
+    ok = ~np.isnan(present)
+    assert known == tuple(ok)
+    np.testing.assert_array_equal(q, m.ticks_to_q(np.nan_to_num(present)).reshape(-1)[ok])
+    np.testing.assert_array_equal(qd, m.ticks_per_s_to_rad(vel)[ok])
+    np.testing.assert_array_equal(effort, (eff * m.direction)[ok])

@@ -131,9 +131,11 @@ def _stats_ms(values_ns: Sequence[int]) -> Dict[str, float]:
             'p99_ms': round(float(np.percentile(v, 99)), 3), 'max_ms': round(float(v.max()), 3)}
 
 
-def _cpu_ticks(pid: int) -> Optional[int]:
+def cpu_ticks(pid: int, tid: Optional[int] = None) -> Optional[int]:
+    """Return utime + stime (clock ticks) of process ``pid`` or its thread ``tid``; None: gone."""
+    path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
     try:
-        with open(f'/proc/{pid}/stat') as f:
+        with open(path) as f:
             fields = f.read().rsplit(')', 1)[1].split()
         return int(fields[11]) + int(fields[12])
     except (OSError, IndexError, ValueError):
@@ -188,7 +190,7 @@ class CpuSampler:
 
     def start(self) -> None:
         self.a = {p: t for p in _descendants(self.pid)
-                  if (t := _cpu_ticks(p)) is not None}
+                  if (t := cpu_ticks(p)) is not None}
         self.t_a = time.monotonic()
 
     def stop(self) -> Dict[str, float]:
@@ -196,7 +198,7 @@ class CpuSampler:
         dt = time.monotonic() - self.t_a
         out: Dict[str, float] = {}
         for p in _descendants(self.pid):
-            b = _cpu_ticks(p)
+            b = cpu_ticks(p)
             if b is None or p not in self.a:
                 continue
             pct = 100.0 * (b - self.a[p]) / hz / dt

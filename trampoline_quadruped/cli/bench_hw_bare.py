@@ -36,6 +36,9 @@ import time
 import tty
 from typing import Dict, List, Optional
 
+from .bench import cpu_ticks
+from ..hw.simulators import read_ports_yaml
+
 NS = '/bench_hw'
 RATE_HZ = 200.0
 #: WitMotion: four 11-byte frames a sample (0x51 0x52 0x53 0x59)
@@ -72,16 +75,16 @@ def _stamped(buf: bytearray) -> bytes:
 def _thread_ticks() -> Dict[int, tuple]:
     """Thread id -> (CPU clock ticks, voluntary context switches), from /proc."""
     out = {}
-    for tid in os.listdir('/proc/self/task'):
+    for tid in map(int, os.listdir('/proc/self/task')):
+        ticks = cpu_ticks(os.getpid(), tid)       # /proc/TID/stat would be the process's
         try:
-            with open(f'/proc/self/task/{tid}/stat') as f:
-                fields = f.read().rsplit(')', 1)[1].split()
             with open(f'/proc/self/task/{tid}/status') as f:
                 vol = next(int(line.split()[1]) for line in f
                            if line.startswith('voluntary_ctxt_switches'))
-            out[int(tid)] = (int(fields[11]) + int(fields[12]), vol)
         except (OSError, IndexError, ValueError, StopIteration):
-            pass
+            continue
+        if ticks is not None:
+            out[tid] = (ticks, vol)
     return out
 
 
@@ -298,20 +301,6 @@ class BareHardware:
         rclpy.try_shutdown(context=self.ctx)
 
 
-def ports_from_yaml(path: str) -> Dict[str, str]:
-    """Read the three device paths of a simulators ``--ports-yaml`` file."""
-    import yaml
-    with open(path) as f:
-        doc = yaml.safe_load(f) or {}
-    try:
-        return {dev: doc[node]['ros__parameters']['port'] for dev, node in
-                (('imu', 'imu_driver'), ('feet', 'foot_switch_driver'),
-                 ('servos', 'servo_bus_driver'))}
-    except (KeyError, TypeError) as exc:
-        raise ValueError(f'{path}: no port for {exc} (a simulators --ports-yaml file?)') \
-            from None
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--ports-yaml', required=True, metavar='PATH')
@@ -320,7 +309,7 @@ def main(argv=None) -> int:
     ap.add_argument('--json', default='-', metavar='PATH', help="'-' = standard output")
     args = ap.parse_args(argv)
     try:
-        ports = ports_from_yaml(args.ports_yaml)
+        ports = read_ports_yaml(args.ports_yaml)
         bare = BareHardware(ports)
     except (OSError, ValueError) as exc:
         print(f'error: {exc}', file=sys.stderr)

@@ -158,6 +158,7 @@ class ServoMap:
         self.scale = (self.direction * self.tpr).tolist()      # ticks per rad, signed
         self._per_joint = list(zip(self.q_low.tolist(), self.q_high.tolist(),
                                    self.center.tolist(), self.scale, self.zero.tolist()))
+        self._direction = self.direction.tolist()
 
     def q_to_ticks(self, q) -> np.ndarray:
         """Joint angles (4, 3) rad -> ticks (12,) int64, after the joint limits."""
@@ -169,6 +170,28 @@ class ServoMap:
         return np.array([min(max(round(c + k * (min(max(v, lo), hi) - z)), 0), top)
                          for v, (lo, hi, c, k, z) in zip(flat, self._per_joint)],
                         dtype=np.int64)
+
+    def joint_states(self, present: Sequence[float], velocity: Sequence[float],
+                     effort: Sequence[float]) -> Tuple[Tuple[bool, ...], List[float],
+                                                       List[float], List[float]]:
+        """
+        Convert the servos read so far to ``/joint_states`` values (plain floats, per joint).
+
+        :param present: ticks per joint (NaN: not read yet); :param velocity: ticks/s;
+            :param effort: N m in the servo's sense.
+        :returns: (known per joint, then for the known ones only: angle rad as
+            :meth:`ticks_to_q`, rate rad/s as :meth:`ticks_per_s_to_rad`, effort N m with
+            the joint's direction sign).
+        """
+        known = tuple(not math.isnan(p) for p in present)
+        q, qd, eff = [], [], []
+        for p, v, e, d, (_, _, c, k, z), ok in zip(present, velocity, effort, self._direction,
+                                                   self._per_joint, known):
+            if ok:
+                q.append(z + (p - c) / k)
+                qd.append(v / k)
+                eff.append(e * d)
+        return known, q, qd, eff
 
     def ticks_to_q(self, ticks) -> np.ndarray:
         """Ticks (12,) -> joint angles (4, 3) rad."""

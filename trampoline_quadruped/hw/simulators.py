@@ -559,6 +559,24 @@ def write_ports_yaml(path, imu: 'ImuSimulator', feet: 'FootSwitchSimulator',
                 f'servo_bus_driver:\n  ros__parameters: {{port: "{bus.path}"}}\n')
 
 
+def read_ports_yaml(path) -> Dict[str, str]:
+    """
+    Read the device paths of a :func:`write_ports_yaml` file: ``imu``, ``feet``, ``servos``.
+
+    :raises ValueError: naming the driver whose port is missing.
+    """
+    import yaml
+    with open(path) as f:
+        doc = yaml.safe_load(f) or {}
+    try:
+        return {dev: doc[node]['ros__parameters']['port'] for dev, node in
+                (('imu', 'imu_driver'), ('feet', 'foot_switch_driver'),
+                 ('servos', 'servo_bus_driver'))}
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f'{path}: no port for {exc} (a simulators --ports-yaml file?)') \
+            from None
+
+
 def control(devices: Dict[str, PtyDevice], line: str) -> str:
     """
     Apply one fault command to the simulated devices; the answer line.

@@ -6,7 +6,6 @@ Services: ``~/enable`` and ``~/estop`` (std_srvs/Trigger). Torque goes off and s
 unplugged adapter: whatever ``auto_enable`` says, which is about the start only);
 ``~/enable`` re-arms it.
 """
-import math
 import threading
 import time
 
@@ -49,9 +48,6 @@ class ServoBusDriver(Node):
         protocol = p['protocol'] or robot.servo_protocol
         self.table = servo_bus.control_table(protocol)
         self.map = servo_bus.ServoMap(robot, self.table)
-        self._direction = self.map.direction.tolist()
-        self._center = self.map.center.tolist()
-        self._zero = self.map.zero.tolist()
         self.supervisor = servo_bus.TorqueSupervisor(p['command_timeout'], p['auto_enable'])
         self.scheduler = servo_bus.ReadScheduler(self.map.ids, p['read_decimation'])
         self.budget = servo_bus.bus_budget(p['baud'], protocol, len(self.map.ids),
@@ -328,24 +324,14 @@ class ServoBusDriver(Node):
         return f'hardware alert, status 0x{error:02x}'
 
     def _publish_joint_states(self) -> None:
-        # Plain floats, 12 joints (ServoMap.ticks_to_q and ticks_per_s_to_rad, per joint).
-        present = self.present.tolist()
-        known = tuple(not math.isnan(p) for p in present)
+        known, q, qd, effort = self.map.joint_states(
+            self.present.tolist(), self.velocity.tolist(), self.effort.tolist())
         if not any(known):
             return
         enc = self._js_encoders.get(known)
         if enc is None:
             enc = self._js_encoders[known] = cdr.JointStateEncoder(
                 [n for n, k in zip(JOINT_NAMES, known) if k])
-        m = self.map
-        q, qd, effort = [], [], []
-        for p, v, e, d, k, c, z, ok in zip(present, self.velocity.tolist(),
-                                           self.effort.tolist(), self._direction, m.scale,
-                                           self._center, self._zero, known):
-            if ok:
-                q.append(z + (p - c) / k)
-                qd.append(v / k)
-                effort.append(e * d)
         sec, nsec = cdr.split_ns(self.get_clock().now().nanoseconds)
         self.pub.publish(enc.encode(sec, nsec, q, qd, effort))
 
