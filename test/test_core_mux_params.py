@@ -97,8 +97,28 @@ def test_tick_assembler_matches_stamps_and_counts_late():
     a.add('balance', 100, Z)                     # an old stamp: stray
     stamp, got = a.take()                        # deadline: balance/motion from latest
     assert got['gait'][0, 0] == 2.0 and got['motion'] is not None
-    assert a.counters == {'complete': 1, 'late_ticks': 1, 'late_inputs': 2,
+    assert a.counters == {'complete': 1, 'late_ticks': 1, 'startup_ticks': 0, 'late_inputs': 2,
                           'missing_inputs': 0, 'stray': 1, 'superseded': 0}
+
+
+def test_tick_assembler_start_up_ticks_are_not_late():
+    # Before a generator has ever answered, its absence is the start-up, not a slow tick;
+    # once it has spoken, missing it makes the tick late.
+    a = TickAssembler()
+    a.imu(100)
+    a.take()                                     # nobody has spoken yet
+    a.imu(105)
+    a.add('gait', 105, Z)
+    a.take()                                     # balance and motion never spoke
+    assert a.counters['late_ticks'] == 0 and a.counters['startup_ticks'] == 2
+    assert a.counters['missing_inputs'] == 5
+    for name in ('balance', 'motion'):
+        a.add(name, 105, Z)                      # stray now, but they have spoken
+    a.imu(110)
+    a.add('gait', 110, Z)
+    a.take()                                     # balance and motion late
+    assert a.counters['late_ticks'] == 1 and a.counters['startup_ticks'] == 2
+    assert a.counters['late_inputs'] == 2
 
 
 def test_tick_assembler_serves_back_to_back_imu_samples_with_their_own_outputs():

@@ -35,6 +35,8 @@ def test_sim_run_in_one_process_records_and_summarises(tmp_path):
     assert s['samples'] >= 580                      # 200 Hz for ~3 s, nothing lost
     assert s['hops'] >= 2 and s['tipped'] is False
     assert s['missed_ticks'] == 0 and s['late_ticks'] == 0
+    # too short to skip the default 5 s settle: the steady part is the whole run
+    assert s['samples_steady'] == s['samples'] and s['late_ticks_steady'] == 0
     assert 'paper' in r.stdout and 'about 0.10 s' in r.stdout
     assert bag.is_file() and bag.stat().st_size > 10_000
     assert png.is_file() and png.stat().st_size > 5_000

@@ -45,8 +45,12 @@ SECONDS = {
     'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (2.0, 20.0),
     'lockstep': (6.0, 20.0),
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
-    'recorder': (2.0, 10.0),
+    'recorder': (2.0, 10.0), 'sched': (3.0, 30.0),
 }
+#: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
+#: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
+SCHED_PRIORITY = 50
+SCHED_PERIOD_MS = (1.0, 2.0)
 RECORDER_RATES_HZ = (200.0, 400.0, 800.0, 1600.0)
 #: the issue's targets on a 2-core machine: name -> (description, comparison, value)
 TARGETS = {
@@ -355,21 +359,56 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress,
     sims = _spawn([sys.executable, '-m', 'trampoline_quadruped.hw.simulators',
                    '--ports-yaml', str(ports), '--stats-json', str(sim_stats)],
                   tmp / f'sims-{layout}.log')
-    procs = [sims]
+    probe_json = tmp / f'sched-{layout}.json'
+    probe = _spawn_probe(3600.0, SCHED_PERIOD_MS[1], probe_json, tmp / f'sched-{layout}.log')
+    procs = [sims, probe]
     try:
         out = _hardware_run(layout, seconds, tmp, progress, ports, sims, procs)
+        _stop([probe])                    # before the bare floor: the run's window only
         if layout == 'one' and bare_s and 'error' not in out:
             out['bare'] = _hardware_bare(bare_s, tmp, progress, ports)
     finally:
         _stop(procs)
     if 'error' not in out:
         stats = json.loads(sim_stats.read_text()) if sim_stats.exists() else None
-        out.update(latch_cause(out, stats))
+        machine = json.loads(probe_json.read_text()) if probe_json.exists() else None
+        out.update(latch_cause(out, stats, machine))
+        if machine:
+            out['machine'] = _probe_summary(machine)
         if stats:
             # how starved the simulated devices were: their own longest silences
             out['simulators_max_gap_ms'] = {k: v['max_tick_gap_ms'] for k, v in stats.items()}
             out['simulators_gaps_over_20ms'] = {k: len(v['gaps']) for k, v in stats.items()}
     return out
+
+
+def _spawn_probe(seconds: float, period_ms: float, out: Path, log: Path) -> subprocess.Popen:
+    """Start the scheduling-latency probe (SIGINT ends it and it writes ``out``)."""
+    return _spawn([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
+                   '--seconds', str(seconds), '--period-ms', str(period_ms),
+                   '--priority', str(SCHED_PRIORITY), '--json', str(out)], log)
+
+
+def _probe_summary(result: dict, keep_gaps: int = 20) -> dict:
+    """Return the probe's figures with only its ``keep_gaps`` worst wake-ups listed."""
+    out = {k: v for k, v in result.items() if k != 'gaps'}
+    gaps = sorted(result.get('gaps', []), key=lambda g: -g[1])[:keep_gaps]
+    out['worst_gaps'] = sorted(gaps)
+    return out
+
+
+def _machine_sched(seconds: float, tmp: Path, progress: Progress) -> dict:
+    """Measure the machine's own scheduling latency, nothing else of the bench running."""
+    out = tmp / 'sched-idle.json'
+    probe = _spawn_probe(seconds, SCHED_PERIOD_MS[0], out, tmp / 'sched-idle.log')
+    try:
+        progress.wait(seconds + 20.0, poll=lambda: probe.poll() is not None)
+    finally:
+        _stop([probe])
+    if not out.exists():
+        return {'error': f'the probe wrote nothing (exit {probe.returncode}); '
+                         f'log {tmp / "sched-idle.log"}'}
+    return _probe_summary(json.loads(out.read_text()))
 
 
 def _hardware_bare(seconds: float, tmp: Path, progress: Progress, ports: Path) -> dict:
@@ -393,17 +432,31 @@ def _hardware_bare(seconds: float, tmp: Path, progress: Progress, ports: Path) -
 _STALE_DEVICE = (('imu stale', 'imu'), ('/foot_contacts stale', 'feet'))
 
 
-def latch_cause(result: dict, sim_stats: Optional[dict]) -> dict:
+def _stale_age_ms(reason: str) -> Optional[float]:
+    """Return the age in a stale-input reason ("gait stale (33 ms > 30 ms)" -> 33.0), or None."""
+    if ' stale (' not in reason:
+        return None
+    try:
+        return float(reason.split(' stale (', 1)[1].split(' ms', 1)[0])
+    except (IndexError, ValueError):
+        return None
+
+
+def latch_cause(result: dict, sim_stats: Optional[dict],
+                machine: Optional[dict] = None) -> dict:
     """
-    Tell a latch the device simulators caused from one the graph caused.
+    Tell a latch the machine or the device simulators caused from one the graph caused.
 
     A stale-input latch ("imu stale (39 ms > 30 ms)") at monotonic time L says nothing
-    reached the mux for that long. When the simulated device itself sent nothing for at
-    least half that time, ending in the last 50 ms before L (its own tick gap: its Python
-    thread waited for a core or the GIL), the stall was the simulator's: a real IMU or
-    foot-switch board streams on its own clock. Anything else (another reason, no matching
-    gap, no timing from the simulators) is the graph's.
+    reached the mux for that long. When the scheduling-latency probe (``machine``, a
+    SCHED_FIFO thread beside the run: :mod:`.bench_sched`) was itself held off the cores
+    for at least half that age just before L, no process could run: the machine's. Else,
+    when the simulated device itself sent nothing for at least half that time, ending in
+    the last 50 ms before L (its own tick gap: its Python thread waited for a core or the
+    GIL), the stall was the simulator's: a real IMU or foot-switch board streams on its own
+    clock. Anything else (another reason, no matching gap, no timing) is the graph's.
     """
+    from .bench_sched import machine_stall_near
     reason = result.get('latch_reason') or ''
     since = result.get('latch_mono_ns')
     if not result.get('latches'):
@@ -413,15 +466,20 @@ def latch_cause(result: dict, sim_stats: Optional[dict]) -> dict:
     if since and sim_stats:
         near = {dev: [(round((end - since) * 1e-6, 1), gap) for end, gap in st.get('gaps', [])
                       if abs(end - since) < 1e9] for dev, st in sim_stats.items()}
+    age = _stale_age_ms(reason)
+    if since and age is not None and machine:
+        lost = machine_stall_near(machine, since, age)
+        if lost >= 0.5 * age:
+            return {'latch_cause': f'machine: a SCHED_FIFO probe was held off the cores for '
+                                   f'{lost:.0f} ms of the {age:.0f} ms before it',
+                    'latches_graph': 0, 'machine_lost_ms_near_latch': lost,
+                    'simulator_gaps_near_latch': near}
     for prefix, dev in _STALE_DEVICE:
-        if not reason.startswith(prefix) or not since or not sim_stats or dev not in sim_stats:
-            continue
-        try:
-            age_ms = float(reason.split('(', 1)[1].split(' ms', 1)[0])
-        except (IndexError, ValueError):
+        if not reason.startswith(prefix) or not since or not sim_stats or dev not in sim_stats \
+                or age is None:
             continue
         for end_ns, gap_ms in sim_stats[dev].get('gaps', []):
-            if gap_ms >= 0.5 * age_ms and since - 50e6 <= end_ns <= since + 5e6:
+            if gap_ms >= 0.5 * age and since - 50e6 <= end_ns <= since + 5e6:
                 found = (dev, gap_ms)
     if found:
         return {'latch_cause': f'simulator: the simulated {found[0]} sent nothing for '
@@ -443,7 +501,7 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
     cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
            'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
            '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
-           '--quiet', '--summary-json', str(summary)]
+           '--settle', str(warm), '--quiet', '--summary-json', str(summary)]
     if layout == 'separate':
         cmd.append('--separate-processes')
     graph = _spawn(cmd, tmp / f'hw-{layout}.log')
@@ -462,11 +520,18 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
     if not summary.exists():
         return {'error': f'no summary (exit {graph.returncode}); log {tmp}'}
     s = json.loads(summary.read_text())
-    ticks = int(s.get('samples') or 0)
-    late = int(s.get('late_ticks') or 0)
+    ticks_all = int(s.get('samples') or 0)
+    late_all = int(s.get('late_ticks') or 0)
+    # the target's figure: the measured window after the start-up (as the CPU), where the
+    # run knows it; else the whole run
+    steady = s.get('late_ticks_steady')
+    ticks = int(s.get('samples_steady') or 0) if steady is not None else ticks_all
+    late = int(steady) if steady is not None else late_all
     observer = per_proc.pop('trampoline run', 0.0) if layout == 'separate' else 0.0
     return {'layout': layout, 'seconds': seconds, 'ticks': ticks, 'late_ticks': late,
             'late_pct': round(100.0 * late / ticks, 3) if ticks else None,
+            'ticks_all': ticks_all, 'late_ticks_all': late_all,
+            'late_pct_all': round(100.0 * late_all / ticks_all, 3) if ticks_all else None,
             'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
             'latch_mono_ns': s.get('safe_since_mono_ns'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
@@ -759,14 +824,20 @@ def _print(r: dict) -> None:
                       f' / max {d["max_ms"]} ms ({d["received"]}/{d["sent"]}){extra}')
     for key, v in r.get('ratios', {}).items():
         print(f'  {key:46s} {v}')
+    d = _get(r, 'hardware', 'machine')
+    if d:
+        print('  machine scheduling latency ' + (d['error'] if 'error' in d else _sched_line(d)))
     for layout in ('one', 'separate'):
         d = _get(r, 'hardware', layout)
         if d and 'error' not in d:
-            print(f'  hardware {layout:8s} late {d["late_ticks"]}/{d["ticks"]} '
-                  f'latches {d["latches"]} ({d.get("latch_reason") or "-"}; cause '
+            print(f'  hardware {layout:8s} late {d["late_ticks"]}/{d["ticks"]} (whole run '
+                  f'{d.get("late_ticks_all")}/{d.get("ticks_all")}) latches {d["latches"]} '
+                  f'({d.get("latch_reason") or "-"}; cause '
                   f'{d.get("latch_cause") or "-"}) graph CPU {d["cpu_graph_pct"]} % '
                   f'(simulators {d["cpu_simulators_pct"]} %, longest silence ms '
                   f'{d.get("simulators_max_gap_ms")}) {d["cpu_pct"]}')
+            if d.get('machine'):
+                print(f'    beside it, the machine: {_sched_line(d["machine"])}')
         elif d:
             print(f'  hardware {layout}: {d["error"]}')
     d = _get(r, 'hardware', 'one', 'bare')
@@ -791,6 +862,14 @@ def _print(r: dict) -> None:
     for key, t in r['targets'].items():
         mark = {True: 'met', False: 'NOT MET', None: 'not measured'}[t['met']]
         print(f'    {t["label"]:62s} {str(t["value"]):>8s} {t["target"]:>8s}  {mark}')
+
+
+def _sched_line(d: dict) -> str:
+    """One line of the scheduling-latency probe's figures."""
+    return (f"{d.get('policy')}, {d.get('period_ms')} ms period: late p50 {d.get('p50_ms')} / "
+            f"p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms, {d.get('over_5ms')} wake-ups "
+            f"over 5 ms ({d.get('over_5ms_per_min')}/min), at most "
+            f"{d.get('lost_ms_max_window')} ms lost in {d.get('window_ms'):g} ms")
 
 
 def _latch_cell(d: dict) -> str:
@@ -823,7 +902,8 @@ def markdown(r: dict) -> str:
         d = _get(r, 'hardware', layout)
         if d and 'error' not in d:
             procs = ', '.join(f'{k} {v}' for k, v in sorted(d['cpu_pct'].items()))
-            out.append(f"| {layout} | {d['ticks']} | {d['late_ticks']} ({d['late_pct']} %) | "
+            out.append(f"| {layout} | {d['ticks']} | {d['late_ticks']} ({d['late_pct']} %; "
+                       f"whole run {d.get('late_ticks_all')} of {d.get('ticks_all')}) | "
                        f"{_latch_cell(d)} | {d['cpu_graph_pct']} | {d['cpu_simulators_pct']} | "
                        + procs + ' |')
         elif d:
@@ -836,6 +916,14 @@ def markdown(r: dict) -> str:
                    f'threads: {threads} |')
     elif d:
         out.append(f"| bare floor, one process | {d['error']} | | | | | |")
+    d = _get(r, 'hardware', 'machine')
+    if d and 'error' not in d:
+        out += ['', f"The machine's own scheduling latency (`cli/bench_sched.py`, "
+                f'{d["seconds"]:g} s alone): {_sched_line(d)}.']
+    for layout in ('one', 'separate'):
+        d = _get(r, 'hardware', layout, 'machine')
+        if d and 'error' not in d:
+            out += ['', f'Beside the {layout}-process hardware run: {_sched_line(d)}.']
     out += ['', '| twin | RTF | ticks | missed | late steps | stance / flight (s) | '
             'two-leg landings |', '|---|---|---|---|---|---|---|']
     for key in ('lockstep_one', 'lockstep_recorder', 'lockstep_separate', 'realtime',
@@ -886,7 +974,7 @@ def run(args) -> int:
             return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     q = 0 if args.quick else 1
-    steps = {'baseline': 2, 'controller': 2, 'hardware': 2, 'twin': 5, 'recorder': 1}
+    steps = {'baseline': 2, 'controller': 2, 'hardware': 3, 'twin': 5, 'recorder': 1}
     progress = Progress(sum(steps[s] for s in only))
     r: dict = {'schema': 1, 'quick': bool(args.quick),
                'date': datetime.datetime.now().isoformat(timespec='seconds'),
@@ -906,6 +994,9 @@ def run(args) -> int:
                                                    SECONDS['latency'][q], tmp, progress)
             if 'hardware' in only:
                 r['hardware'] = {}
+                progress.step("hardware: the machine's own scheduling latency")
+                r['hardware']['machine'] = _guarded(_machine_sched, SECONDS['sched'][q], tmp,
+                                                    progress)
                 for layout in ('one', 'separate'):
                     progress.step(f'hardware: {layout} process' +
                                   ('' if layout == 'one' else 'es'))

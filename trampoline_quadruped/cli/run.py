@@ -29,7 +29,8 @@ CLASSES = {
     'servo_bus_driver': 'ServoBusDriver', 'mcap_recorder': 'McapRecorder',
     'state_publisher': 'StatePublisher',
 }
-#: GIL switch interval while the graph runs (Python's default is 5 ms = one tick).
+#: GIL switch interval while the graph runs: Python's default, 5 ms (one tick), set
+#: explicitly (0.5 ms did not change the realtime twin's missed ticks: docs/PERFORMANCE.md).
 SWITCH_INTERVAL_S = 0.005
 #: The paper's hopping numbers (SPEC section 7) printed beside the twin's.
 PAPER = {
@@ -145,8 +146,8 @@ def run(args) -> int:
         print(f'trampoline run: error: {exc}', file=sys.stderr)
         return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # Driver threads (serial readers, the servo bus loop) share the GIL with the executor:
-    # the default 5 ms switch interval lets one of them hold it for a whole control tick.
+    # Driver threads (serial readers, the servo bus loop) share the GIL with the executor;
+    # a thread that wants it waits at most the switch interval for the holder to let go.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
     from . import graph
     fox = graph.start_foxglove(args, files)
@@ -180,6 +181,7 @@ def _run_in_process(args, files: List[str]) -> int:
     nodes: Dict[str, object] = {}
     executor = None
     t_wall0 = time.monotonic()
+    steady_late = _SteadyLate(args.settle)
     rc = 0
     try:
         for name in _node_names(args):
@@ -199,8 +201,9 @@ def _run_in_process(args, files: List[str]) -> int:
         while ctx.ok() and not stop.is_set():
             spinner.spin()
             status.maybe_print()
-            if args.duration is not None and \
-                    _elapsed(args, t_wall0, monitor, bridge) >= args.duration:
+            elapsed = _elapsed(args, t_wall0, monitor, bridge)
+            steady_late.poll(elapsed, monitor, nodes)
+            if args.duration is not None and elapsed >= args.duration:
                 break
     except (ValueError, FileNotFoundError, OSError, ParameterException) as exc:
         print(f'\ntrampoline run: error: {exc}', file=sys.stderr)
@@ -213,6 +216,7 @@ def _run_in_process(args, files: List[str]) -> int:
         extra = None
         if nodes and rc == 0:
             extra = _extra_in_process(nodes, t_wall0)
+            extra['late_ticks_steady'] = steady_late.steady(extra['late_ticks'])
         for name in reversed(list(nodes)):
             close = getattr(nodes[name], 'close', None)
             if close is not None:
@@ -277,8 +281,7 @@ class _Status:
         self.next = time.monotonic() + 1.0
         m = self.monitor
         mux = self.nodes.get('foot_mux')
-        late = mux.assembler.counters['late_ticks'] if mux is not None else \
-            m.diag_value('foot_mux', 'assembler_late_ticks')
+        late = _late_ticks(m, self.nodes)
         safe = ' SAFE STANCE' if mux is not None and mux.core.latched else ''
         c = ''.join(leg if on else '--' for leg, on in
                     zip(('LF', 'RF', 'LH', 'RH'), m.latest_contacts))
@@ -287,6 +290,39 @@ class _Status:
                 f'contacts {c} | pitch {math.degrees(m.last_pitch):+6.1f} deg{safe}')
         sys.stderr.write('\r' + line.ljust(90))
         sys.stderr.flush()
+
+
+def _late_ticks(monitor, nodes):
+    """foot_mux's late ticks so far: its counter in this process, else its /diagnostics."""
+    mux = nodes.get('foot_mux')
+    if mux is not None:
+        return int(mux.assembler.counters['late_ticks'])
+    v = monitor.diag_value('foot_mux', 'assembler_late_ticks')
+    return int(float(v)) if v is not None else None
+
+
+class _SteadyLate:
+    """
+    The late-tick count at the end of ``--settle`` (the summary's steady part begins).
+
+    In one process the mux's counter is read once the run has lasted ``--settle``; with
+    separate processes, the first foot_mux /diagnostics value after it (sent once a
+    second), so the count starts up to a second later. ``late_ticks_steady`` in the
+    summary is the run's count minus this one.
+    """
+
+    def __init__(self, settle_s: float):
+        self.settle_s = settle_s
+        self.base = None
+
+    def poll(self, elapsed_s: float, monitor, nodes) -> None:
+        if self.base is None and elapsed_s >= self.settle_s:
+            self.base = _late_ticks(monitor, nodes)
+
+    def steady(self, total):
+        if total is None or self.base is None:
+            return None
+        return int(total) - int(self.base)
 
 
 def _extra_in_process(nodes, t_wall0) -> dict:
@@ -321,12 +357,15 @@ def _summarise(args, series, extra) -> dict:
             steady[:] = True
             start = t[0]
         m = compute_metrics(t[steady], c[steady], rpy[steady])
+        out['samples_steady'] = int(steady.sum())
         out.update({k: _jsonable(v) for k, v in m.items()})
         out['tipped'] = bool(whole['tipped'])
         out['all'] = whole
         out['summary_from_s'] = float(start - t[0])
         out['duration_s'] = float(t[-1] - t[0])
     out.update(extra)
+    if out.get('summary_from_s') == 0.0 and out.get('late_ticks') is not None:
+        out['late_ticks_steady'] = out['late_ticks']    # too short to skip: all is steady
     if 'tipped_truth' in out:
         out['tipped'] = bool(out.get('tipped', False) or out['tipped_truth'])
     return out
@@ -358,7 +397,7 @@ def _report(args, summary: dict) -> int:
         ('tipped', summary.get('tipped'), PAPER['tipped'][0]),
         ('real-time factor', summary.get('rtf'), ''),
         ('missed ticks', summary.get('missed_ticks'), ''),
-        ('late mux ticks', summary.get('late_ticks'), ''),
+        ('late mux ticks', _late_pair(summary), ''),
     ]
     if summary.get('late_steps'):
         rows.append(('realtime late steps', summary.get('late_steps'), ''))
@@ -386,6 +425,14 @@ def _report(args, summary: dict) -> int:
             print(f'  plot failed: {exc}', file=sys.stderr)
             return 1
     return 0
+
+
+def _late_pair(summary):
+    """Format the late ticks of the whole run, and of the steady part when known."""
+    total, steady = summary.get('late_ticks'), summary.get('late_ticks_steady')
+    if total is None or steady is None:
+        return total
+    return f'{total} ({steady} steady)'
 
 
 def _pair(summary, a, b):
@@ -419,6 +466,7 @@ def _run_processes(args, files: List[str]) -> int:
     executor = make_executor(ctx)
     executor.add_node(monitor)
     t_wall0 = time.monotonic()
+    steady_late = _SteadyLate(args.settle)
     rc = 0
     try:
         names = _node_names(args)
@@ -436,6 +484,7 @@ def _run_processes(args, files: List[str]) -> int:
         while ctx.ok() and not stop.is_set():
             spinner.spin()
             status.maybe_print()
+            steady_late.poll(_elapsed(args, t_wall0, monitor), monitor, {})
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 print(f'\ntrampoline run: {", ".join(dead)} exited '
@@ -459,6 +508,8 @@ def _run_processes(args, files: List[str]) -> int:
             if v is not None:
                 extra[name] = (v == 'True' if name == 'safe_stance' else
                                float(v) if name == 'rtf' else int(float(v)))
+        if 'late_ticks' in extra:
+            extra['late_ticks_steady'] = steady_late.steady(extra['late_ticks'])
         if extra.get('safe_stance'):
             # the reason, as in one process: foot_mux's ERROR message says it
             message = monitor.diag_value('foot_mux', '_message') or ''

@@ -159,7 +159,9 @@ class TickAssembler:
     The node calls :meth:`imu` for each tick, :meth:`add` for each generator message and
     :meth:`ready` / :meth:`take` to publish, oldest tick first; after ``deadline`` it takes
     what it has, the missing inputs filled with their latest value (counted as late, or
-    missing when there was never one).
+    missing when there was never one). A tick is ``late_ticks`` when an input that had
+    spoken before is missing; a tick missing only inputs never heard yet (the start-up:
+    the mux holds the stance then) is ``startup_ticks``.
 
     Up to ``max_pending`` ticks wait at once: two IMU samples that arrive back to back (a
     serial read that held two bursts, a late device thread) are both served with their own
@@ -175,7 +177,7 @@ class TickAssembler:
         self.latest: Dict[str, Optional[np.ndarray]] = dict.fromkeys(INPUTS)
         self._ticks: Dict[int, Dict[str, np.ndarray]] = {}   # stamp -> outputs, in order
         self._early: Dict[str, Tuple[int, np.ndarray]] = {}
-        self.counters = {'complete': 0, 'late_ticks': 0, 'late_inputs': 0,
+        self.counters = {'complete': 0, 'late_ticks': 0, 'startup_ticks': 0, 'late_inputs': 0,
                          'missing_inputs': 0, 'stray': 0, 'superseded': 0}
 
     @property
@@ -238,7 +240,13 @@ class TickAssembler:
         stamp = next(iter(self._ticks))
         got = self._ticks.pop(stamp)
         if count:
-            self.counters['complete' if len(got) == len(INPUTS) else 'late_ticks'] += 1
+            if len(got) == len(INPUTS):
+                self.counters['complete'] += 1
+            elif any(self.latest[n] is not None for n in INPUTS if n not in got):
+                self.counters['late_ticks'] += 1
+            else:
+                # only inputs that never spoke are missing: the start-up, not a slow tick
+                self.counters['startup_ticks'] += 1
         out = {}
         for name in INPUTS:
             if name in got:

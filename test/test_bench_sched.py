@@ -1,0 +1,91 @@
+"""The machine's scheduling-latency probe (cli/bench_sched.py) and what the bench does with it."""
+import json
+import signal
+import subprocess
+import sys
+import time
+
+from trampoline_quadruped.cli import bench, bench_sched
+from trampoline_quadruped.cli.run import _SteadyLate
+
+
+def _wakes(late_ms_at):
+    """1 ms wake-ups over 1 s, on time except {index: lateness ms}."""
+    return [(k * 1e-3, late_ms_at.get(k, 0.05) * 1e-3) for k in range(1000)]
+
+
+def test_the_summary_counts_lost_ticks_and_the_worst_window():
+    s = bench_sched.summarise(_wakes({100: 12.0, 150: 6.0, 600: 2.0}), 1e-3, 'fifo 50')
+    assert s['policy'] == 'fifo 50' and s['wakeups'] == 1000
+    assert s['p50_ms'] == 0.05 and s['max_ms'] == 12.0
+    assert s['over_1ms'] == 3 and s['over_5ms'] == 2
+    assert s['over_5ms_per_min'] == 120.0                  # 2 in one second
+    # 12 + 6 ms fall in one 100 ms window; on-time jitter is not lost time
+    assert s['lost_ms_max_window'] == 18.0
+    assert [g[1] for g in s['gaps']] == [12.0, 6.0]
+    assert s['gaps'][0][0] == int((0.1 + 0.012) * 1e9)     # when the late wake-up came
+    quiet = bench_sched.summarise(_wakes({}), 1e-3)
+    assert quiet['over_5ms'] == 0 and quiet['lost_ms_max_window'] == 0.0 and not quiet['gaps']
+    assert bench_sched.summarise([], 1e-3) == {'policy': 'other', 'wakeups': 0}
+
+
+def test_sampling_wakes_on_deadlines_and_a_refused_policy_is_said():
+    wakes = bench_sched.sample(0.05, 1e-3)
+    assert 1 <= len(wakes) <= 50
+    deadlines = [d for d, _ in wakes]
+    assert deadlines == sorted(deadlines) and all(lt > -1e-4 for _, lt in wakes)
+    # priority 0 is not a SCHED_FIFO priority: refused, and the result says so
+    assert bench_sched.set_fifo(0).startswith('other (SCHED_FIFO 0 refused')
+    assert bench_sched.set_fifo(None) == 'other'
+
+
+def test_the_probe_ends_on_sigint_and_still_writes_its_result(tmp_path):
+    out = tmp_path / 'p.json'
+    p = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
+                          '--seconds', '60', '--json', str(out)])
+    time.sleep(1.0)
+    p.send_signal(signal.SIGINT)
+    assert p.wait(20) == 0
+    r = json.loads(out.read_text())
+    assert r['policy'] == 'other' and r['wakeups'] > 0 and r['seconds'] < 30
+    bad = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
+                          '--seconds', '0'], capture_output=True, text=True)
+    assert bad.returncode == 2 and 'must be > 0' in bad.stderr
+
+
+def test_a_latch_is_the_machines_when_the_probe_was_held_off_too():
+    L = 10_000_000_000
+    reason = 'imu stale (34 ms > 30 ms)'
+    result = {'latches': 1, 'latch_reason': reason, 'latch_mono_ns': L}
+    held = {'gaps': [(L - 20_000_000, 9.7), (L - 10_000_000, 8.2), (L - 1_000_000, 7.4)]}
+    cause = bench.latch_cause(result, None, held)
+    assert cause['latch_cause'].startswith('machine') and cause['latches_graph'] == 0
+    assert cause['machine_lost_ms_near_latch'] == 25.3
+    # lateness too small, or long before the latch: not the machine
+    for machine in ({'gaps': [(L - 1_000_000, 6.0)]}, {'gaps': [(L - 2_000_000_000, 40.0)]},
+                    {'gaps': []}, None):
+        assert bench.latch_cause(result, None, machine)['latches_graph'] == 1, machine
+    assert bench_sched.machine_stall_near(held, L, 34.0) == 25.3
+    assert bench_sched.machine_stall_near(held, L, 5.0) == 5.0    # within 5 ms before L
+
+
+def test_the_steady_late_count_starts_at_the_settle_time():
+    s = _SteadyLate(5.0)
+
+    class _Mux:
+        class assembler:
+            counters = {'late_ticks': 3}
+    nodes = {'foot_mux': _Mux()}
+    s.poll(4.9, None, nodes)
+    assert s.base is None and s.steady(7) is None
+    s.poll(5.0, None, nodes)
+    _Mux.assembler.counters['late_ticks'] = 9
+    s.poll(6.0, None, nodes)                              # read once
+    assert s.base == 3 and s.steady(9) == 6
+
+    class _Monitor:
+        def diag_value(self, node, key):
+            return '4.0' if (node, key) == ('foot_mux', 'assembler_late_ticks') else None
+    other = _SteadyLate(1.0)
+    other.poll(1.5, _Monitor(), {})
+    assert other.base == 4 and other.steady(None) is None
