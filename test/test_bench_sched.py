@@ -69,23 +69,47 @@ def test_a_latch_is_the_machines_when_the_probe_was_held_off_too():
     assert bench_sched.machine_stall_near(held, L, 5.0) == 5.0    # within 5 ms before L
 
 
-def test_the_steady_late_count_starts_at_the_settle_time():
+class _Monitor:
+    """The run monitor's IMU samples seen (stamp ns, ...) and foot_mux's diagnostics."""
+
+    def __init__(self):
+        self.imu = []
+
+    def diag_value(self, node, key):
+        return '4.0' if (node, key) == ('foot_mux', 'assembler_late_ticks') else None
+
+
+def test_the_steady_late_count_starts_at_the_settle_time_of_the_imu_stamps():
     s = _SteadyLate(5.0)
 
     class _Mux:
         class assembler:
             counters = {'late_ticks': 3}
     nodes = {'foot_mux': _Mux()}
-    s.poll(4.9, None, nodes)
+    m = _Monitor()
+    s.poll(m, nodes)                                      # no sample yet
+    m.imu = [(2_000_000_000,), (6_900_000_000,)]          # stamps span 4.9 s
+    s.poll(m, nodes)
     assert s.base is None and s.steady(7) is None
-    s.poll(5.0, None, nodes)
+    m.imu.append((7_000_000_000,))                        # 5.0 s: the steady part begins
+    s.poll(m, nodes)
     _Mux.assembler.counters['late_ticks'] = 9
-    s.poll(6.0, None, nodes)                              # read once
-    assert s.base == 3 and s.steady(9) == 6
-
-    class _Monitor:
-        def diag_value(self, node, key):
-            return '4.0' if (node, key) == ('foot_mux', 'assembler_late_ticks') else None
-    other = _SteadyLate(1.0)
-    other.poll(1.5, _Monitor(), {})
+    m.imu.append((8_000_000_000,))
+    s.poll(m, nodes)                                      # read once
+    assert s.base == 3 and s.steady(9) == 6 and s.base_mono_ns is not None
+    other = _SteadyLate(1.0)                              # separate processes: diagnostics
+    m.imu = [(0,), (1_500_000_000,)]
+    other.poll(m, {})
     assert other.base == 4 and other.steady(None) is None
+
+
+def test_late_ticks_in_or_just_after_a_machine_stall_are_counted():
+    ms = 1_000_000
+    # a 10 ms stall ending at 1000 ms: [990 ms, 1000 ms + 100 ms] explains a late tick
+    probe = {'gaps': [(1000 * ms, 10.0), (5000 * ms, 6.0)]}
+    lates = [985 * ms, 995 * ms, 1050 * ms, 1099 * ms, 1200 * ms, 5003 * ms, 9000 * ms]
+    assert bench_sched.after_stall(probe, lates) == 4
+    assert bench_sched.after_stall(probe, lates, window_ms=10.0) == 2      # 995, 5003 ms
+    assert bench_sched.after_stall({'gaps': []}, lates) == 0
+    assert bench_sched.after_stall(None, lates) is None
+    assert bench_sched.after_stall(probe, []) == 0

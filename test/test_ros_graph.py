@@ -309,6 +309,7 @@ def test_missing_generator_publishes_at_deadline_counted_late(ros_context):
         drv.send(stamp, [1, 1, 1, 1])
         assert g.spin_until(lambda: stamp in drv.feet, 5)
         assert mux.assembler.counters['late_ticks'] == 1
+        assert len(mux.late_mono_ns) == 1            # when it happened, for the bench
         assert mux.assembler.counters['late_inputs'] == 1
         g.executor.add_node(mot)
     finally:

@@ -37,6 +37,8 @@ import termios
 import time
 from typing import Dict, List, Optional, Sequence
 
+from .bench_sched import after_stall, machine_stall_near
+
 ROOT = Path(__file__).resolve().parents[2]
 SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
 CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
@@ -50,6 +52,9 @@ SECONDS = {
 #: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
 #: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
 SCHED_PRIORITY = 50
+#: hardware runs: late ticks count from this long after the first IMU sample (the drivers
+#: start last in separate processes; about where the CPU window starts in both layouts)
+HARDWARE_SETTLE_S = 3.0
 SCHED_PERIOD_MS = (1.0, 2.0)
 RECORDER_RATES_HZ = (200.0, 400.0, 800.0, 1600.0)
 #: the issue's targets on a 2-core machine: name -> (description, comparison, value)
@@ -373,6 +378,11 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress,
         stats = json.loads(sim_stats.read_text()) if sim_stats.exists() else None
         machine = json.loads(probe_json.read_text()) if probe_json.exists() else None
         out.update(latch_cause(out, stats, machine))
+        lates = out.pop('late_tick_mono_ns', None)
+        if lates is not None and machine:
+            # the late ticks of the measured window that a stall of the machine explains
+            # (one process: the run lists when each happened)
+            out['late_ticks_after_machine_stall'] = after_stall(machine, lates)
         if machine:
             out['machine'] = _probe_summary(machine)
         if stats:
@@ -456,7 +466,6 @@ def latch_cause(result: dict, sim_stats: Optional[dict],
     GIL), the stall was the simulator's: a real IMU or foot-switch board streams on its own
     clock. Anything else (another reason, no matching gap, no timing) is the graph's.
     """
-    from .bench_sched import machine_stall_near
     reason = result.get('latch_reason') or ''
     since = result.get('latch_mono_ns')
     if not result.get('latches'):
@@ -501,7 +510,7 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
     cmd = [sys.executable, '-m', 'trampoline_quadruped.cli.main', 'run', '--mode',
            'hardware', '--params', _config('hardware.yaml'), '--params', str(ports),
            '--params', _config('hopping.yaml'), '--duration', str(seconds + warm),
-           '--settle', str(warm), '--quiet', '--summary-json', str(summary)]
+           '--settle', str(HARDWARE_SETTLE_S), '--quiet', '--summary-json', str(summary)]
     if layout == 'separate':
         cmd.append('--separate-processes')
     graph = _spawn(cmd, tmp / f'hw-{layout}.log')
@@ -532,6 +541,7 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'late_pct': round(100.0 * late / ticks, 3) if ticks else None,
             'ticks_all': ticks_all, 'late_ticks_all': late_all,
             'late_pct_all': round(100.0 * late_all / ticks_all, 3) if ticks_all else None,
+            'late_tick_mono_ns': s.get('late_tick_mono_ns'),
             'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
             'latch_mono_ns': s.get('safe_since_mono_ns'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
@@ -830,8 +840,11 @@ def _print(r: dict) -> None:
     for layout in ('one', 'separate'):
         d = _get(r, 'hardware', layout)
         if d and 'error' not in d:
+            after = d.get('late_ticks_after_machine_stall')
             print(f'  hardware {layout:8s} late {d["late_ticks"]}/{d["ticks"]} (whole run '
-                  f'{d.get("late_ticks_all")}/{d.get("ticks_all")}) latches {d["latches"]} '
+                  f'{d.get("late_ticks_all")}/{d.get("ticks_all")}'
+                  + (f'; {after} within 100 ms of a machine stall' if after is not None else '')
+                  + f') latches {d["latches"]} '
                   f'({d.get("latch_reason") or "-"}; cause '
                   f'{d.get("latch_cause") or "-"}) graph CPU {d["cpu_graph_pct"]} % '
                   f'(simulators {d["cpu_simulators_pct"]} %, longest silence ms '
@@ -902,8 +915,10 @@ def markdown(r: dict) -> str:
         d = _get(r, 'hardware', layout)
         if d and 'error' not in d:
             procs = ', '.join(f'{k} {v}' for k, v in sorted(d['cpu_pct'].items()))
+            after = d.get('late_ticks_after_machine_stall')
+            after = f'; {after} after a machine stall' if after is not None else ''
             out.append(f"| {layout} | {d['ticks']} | {d['late_ticks']} ({d['late_pct']} %; "
-                       f"whole run {d.get('late_ticks_all')} of {d.get('ticks_all')}) | "
+                       f"whole run {d.get('late_ticks_all')} of {d.get('ticks_all')}{after}) | "
                        f"{_latch_cell(d)} | {d['cpu_graph_pct']} | {d['cpu_simulators_pct']} | "
                        + procs + ' |')
         elif d:

@@ -128,6 +128,27 @@ def machine_stall_near(probe: Optional[Dict], since_ns: int, age_ms: float) -> f
     return round(sum(min(g[1], age_ms) for g in gaps[lo:hi]), 1)
 
 
+def after_stall(probe: Optional[Dict], times_ns: Sequence[int],
+                window_ms: float = 100.0) -> Optional[int]:
+    """
+    Count the ``times_ns`` that fall in a probe stall or within ``window_ms`` after it.
+
+    A stall is a listed wake-up later than a tick: from its deadline (the wake-up time
+    less its lateness) to ``window_ms`` after the wake-up (what queued up meanwhile takes
+    that long to work off). None without the probe's result.
+    """
+    if probe is None or 'gaps' not in probe:
+        return None
+    spans = sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps'])
+    starts = [s for s, _ in spans]
+    n = 0
+    for t in times_ns:
+        i = bisect.bisect_right(starts, t)
+        if any(spans[k][0] <= t <= spans[k][1] for k in range(max(0, i - 8), i)):
+            n += 1
+    return n
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='python -m trampoline_quadruped.cli.bench_sched',
                                 description=__doc__.split('\n\n')[0].strip())

@@ -201,9 +201,9 @@ def _run_in_process(args, files: List[str]) -> int:
         while ctx.ok() and not stop.is_set():
             spinner.spin()
             status.maybe_print()
-            elapsed = _elapsed(args, t_wall0, monitor, bridge)
-            steady_late.poll(elapsed, monitor, nodes)
-            if args.duration is not None and elapsed >= args.duration:
+            steady_late.poll(monitor, nodes)
+            if args.duration is not None and \
+                    _elapsed(args, t_wall0, monitor, bridge) >= args.duration:
                 break
     except (ValueError, FileNotFoundError, OSError, ParameterException) as exc:
         print(f'\ntrampoline run: error: {exc}', file=sys.stderr)
@@ -217,6 +217,10 @@ def _run_in_process(args, files: List[str]) -> int:
         if nodes and rc == 0:
             extra = _extra_in_process(nodes, t_wall0)
             extra['late_ticks_steady'] = steady_late.steady(extra['late_ticks'])
+            # when each late tick of the steady part happened (monotonic ns)
+            since = steady_late.base_mono_ns
+            extra['late_tick_mono_ns'] = [t for t in nodes['foot_mux'].late_mono_ns
+                                          if since is None or t >= since]
         for name in reversed(list(nodes)):
             close = getattr(nodes[name], 'close', None)
             if close is not None:
@@ -305,19 +309,24 @@ class _SteadyLate:
     """
     The late-tick count at the end of ``--settle`` (the summary's steady part begins).
 
-    In one process the mux's counter is read once the run has lasted ``--settle``; with
-    separate processes, the first foot_mux /diagnostics value after it (sent once a
-    second), so the count starts up to a second later. ``late_ticks_steady`` in the
-    summary is the run's count minus this one.
+    The time is the summary's own: the IMU stamps the monitor has seen, from the first
+    one. In one process the mux's counter is read once they span ``--settle``; with
+    separate processes, the first foot_mux /diagnostics value after that (sent once a
+    second), so the count may start up to a second after the steady samples do.
+    ``late_ticks_steady`` in the summary is the run's count minus this one.
     """
 
     def __init__(self, settle_s: float):
         self.settle_s = settle_s
         self.base = None
+        self.base_mono_ns = None
 
-    def poll(self, elapsed_s: float, monitor, nodes) -> None:
-        if self.base is None and elapsed_s >= self.settle_s:
+    def poll(self, monitor, nodes) -> None:
+        imu = monitor.imu
+        if self.base is None and imu and (imu[-1][0] - imu[0][0]) * 1e-9 >= self.settle_s:
             self.base = _late_ticks(monitor, nodes)
+            if self.base is not None:
+                self.base_mono_ns = time.monotonic_ns()
 
     def steady(self, total):
         if total is None or self.base is None:
@@ -484,7 +493,7 @@ def _run_processes(args, files: List[str]) -> int:
         while ctx.ok() and not stop.is_set():
             spinner.spin()
             status.maybe_print()
-            steady_late.poll(_elapsed(args, t_wall0, monitor), monitor, {})
+            steady_late.poll(monitor, {})
             dead = [n for n, p in procs.items() if p.poll() is not None]
             if dead:
                 print(f'\ntrampoline run: {", ".join(dead)} exited '

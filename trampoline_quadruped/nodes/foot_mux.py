@@ -47,6 +47,7 @@ tick.
 import collections
 import struct
 import sys
+import time
 from typing import Dict, Optional
 
 from geometry_msgs.msg import PolygonStamped
@@ -74,6 +75,8 @@ STALL_PERIODS = 2.0
 RX_BACKSTOP = 4.0
 #: IMU samples remembered for the generators' answer check (320 ms at 200 Hz)
 IMU_LOG = 64
+#: late ticks whose monotonic time is kept (``late_mono_ns``; 20 s of all-late ticks)
+LATE_LOG = 4096
 #: the stale check arms this long after every input has been heard once (start-up stalls
 #: of drivers and discovery are not faults; a stall after that is)
 ARM_DELAY_S = 0.5
@@ -118,6 +121,9 @@ class FootMux(Node):
                          'waiting_ticks': 0, 'safe_ticks': 0, 'stalls': 0,
                          'contacts_rejected': 0, 'time_jumps': 0}
         self.max_stall_ms = 0.0
+        #: monotonic ns of the latest LATE_LOG late ticks (what the bench holds against the
+        #: machine's own stalls)
+        self.late_mono_ns: collections.deque = collections.deque(maxlen=LATE_LOG)
         self._last_watchdog_ns: Optional[int] = None
         self._skipped_check = False
         self.last_error = ''
@@ -324,7 +330,10 @@ class FootMux(Node):
     def _publish(self) -> None:
         self._deadline.cancel()
         # In the safe stance the inputs do not matter: publish at once, count nothing late.
+        late = self.assembler.counters['late_ticks']
         stamp_ns, inputs = self.assembler.take(count=not self.core.latched)
+        if self.assembler.counters['late_ticks'] != late:
+            self.late_mono_ns.append(time.monotonic_ns())
         if not self._all_seen() and not self.core.latched:
             # Start-up: not every input has spoken yet; hold the stance, do not latch.
             self.counters['waiting_ticks'] += 1
