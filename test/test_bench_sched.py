@@ -22,7 +22,7 @@ def test_the_summary_counts_lost_ticks_and_the_worst_window():
     assert s['over_5ms_per_min'] == 120.0                  # 2 in one second
     # 12 + 6 ms fall in one 100 ms window; on-time jitter is not lost time
     assert s['lost_ms_max_window'] == 18.0
-    assert [g[1] for g in s['gaps']] == [12.0, 6.0]
+    assert [g[1] for g in s['gaps']] == [12.0, 6.0, 2.0]      # every one over 1 ms
     assert s['gaps'][0][0] == int((0.1 + 0.012) * 1e9)     # when the late wake-up came
     quiet = bench_sched.summarise(_wakes({}), 1e-3)
     assert quiet['over_5ms'] == 0 and quiet['lost_ms_max_window'] == 0.0 and not quiet['gaps']
@@ -61,6 +61,9 @@ def test_a_latch_is_the_machines_when_the_probe_was_held_off_too():
     cause = bench.latch_cause(result, None, held)
     assert cause['latch_cause'].startswith('machine') and cause['latches_graph'] == 0
     assert cause['machine_lost_ms_near_latch'] == 25.3
+    # a burst of short stalls (each under a tick) counts as well
+    burst = {'gaps': [(L - k * 2_000_000, 2.0) for k in range(10)]}
+    assert bench.latch_cause(result, None, burst)['machine_lost_ms_near_latch'] == 20.0
     # lateness too small, or long before the latch: not the machine
     for machine in ({'gaps': [(L - 1_000_000, 6.0)]}, {'gaps': [(L - 2_000_000_000, 40.0)]},
                     {'gaps': []}, None):
@@ -106,7 +109,7 @@ def test_the_steady_late_count_starts_at_the_settle_time_of_the_imu_stamps():
 def test_late_ticks_in_or_just_after_a_machine_stall_are_counted():
     ms = 1_000_000
     # a 10 ms stall ending at 1000 ms: [990 ms, 1000 ms + 100 ms] explains a late tick
-    probe = {'gaps': [(1000 * ms, 10.0), (5000 * ms, 6.0)]}
+    probe = {'gaps': [(1000 * ms, 10.0), (5000 * ms, 6.0), (9001 * ms, 2.0)]}  # 2 ms: no stall
     lates = [985 * ms, 995 * ms, 1050 * ms, 1099 * ms, 1200 * ms, 5003 * ms, 9000 * ms]
     assert bench_sched.after_stall(probe, lates) == 4
     assert bench_sched.after_stall(probe, lates, window_ms=10.0) == 2      # 995, 5003 ms

@@ -365,7 +365,9 @@ def _hardware(layout: str, seconds: float, tmp: Path, progress: Progress,
                    '--ports-yaml', str(ports), '--stats-json', str(sim_stats)],
                   tmp / f'sims-{layout}.log')
     probe_json = tmp / f'sched-{layout}.json'
-    probe = _spawn_probe(3600.0, SCHED_PERIOD_MS[1], probe_json, tmp / f'sched-{layout}.log')
+    # ended with the run (SIGINT); the bound only keeps a hung bench from growing its list
+    probe = _spawn_probe(seconds + 180.0, SCHED_PERIOD_MS[1], probe_json,
+                         tmp / f'sched-{layout}.log')
     procs = [sims, probe]
     try:
         out = _hardware_run(layout, seconds, tmp, progress, ports, sims, procs)

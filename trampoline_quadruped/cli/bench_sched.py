@@ -30,8 +30,10 @@ from typing import Dict, List, Optional, Sequence
 TICK_MS = 5.0
 #: the window over which lost time is summed (a stale limit is 30-40 ms)
 WINDOW_S = 0.1
+#: wake-ups later than this are listed (``gaps``) and count as lost time
+LIST_MS = 1.0
 #: at most this many late wake-ups are listed
-MAX_GAPS = 500
+MAX_GAPS = 5000
 
 
 def set_fifo(priority: Optional[int]) -> str:
@@ -77,10 +79,11 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
     """
     Statistics of (deadline s, lateness s) wake-ups.
 
-    ``lost_ms_max_window``: the most lateness summed over the wake-ups more than 1 ms
-    late of any ``window_s`` window (a burst of short stalls starves a stale limit as one
-    long one does). ``gaps``: (wake-up monotonic ns, lateness ms) of the wake-ups later than
-    ``tick_ms``, the first ``MAX_GAPS``.
+    ``lost_ms_max_window``: the most lateness summed over the wake-ups more than
+    ``LIST_MS`` late of any ``window_s`` window (a burst of short stalls starves a stale
+    limit as one long one does). ``gaps``: (wake-up monotonic ns, lateness ms) of the
+    wake-ups later than ``LIST_MS``, the first ``MAX_GAPS``; ``over_<tick>ms`` counts those
+    later than a tick.
     """
     if not wakes:
         return {'policy': policy, 'wakeups': 0}
@@ -91,10 +94,12 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
         return round(late_ms[min(n - 1, int(p * n))], 3)
 
     seconds = wakes[-1][0] - wakes[0][0] + period_s
-    over = [(int((d + lt) * 1e9), round(lt * 1e3, 2)) for d, lt in wakes if lt * 1e3 > tick_ms]
+    listed = [(int((d + lt) * 1e9), round(lt * 1e3, 2)) for d, lt in wakes
+              if lt * 1e3 > LIST_MS]
+    over = [g for g in listed if g[1] > tick_ms]
     # lost time: the lateness of wake-ups more than a millisecond late (the jitter of
     # on-time wake-ups, tens of microseconds each, is not counted)
-    lost = [(d, lt if lt > 1e-3 else 0.0) for d, lt in wakes]
+    lost = [(d, lt if lt * 1e3 > LIST_MS else 0.0) for d, lt in wakes]
     worst, j, acc = 0.0, 0, 0.0
     for d, lt in lost:
         acc += lt
@@ -105,18 +110,18 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
     return {'policy': policy, 'seconds': round(seconds, 2), 'period_ms': period_s * 1e3,
             'wakeups': n, 'p50_ms': q(0.5), 'p99_ms': q(0.99), 'p999_ms': q(0.999),
             'max_ms': round(late_ms[-1], 2),
-            'over_1ms': sum(1 for v in late_ms if v > 1.0),
+            'over_1ms': len(listed),
             f'over_{tick_ms:g}ms': len(over),
             f'over_{tick_ms:g}ms_per_min': round(60.0 * len(over) / seconds, 1),
             'lost_ms_max_window': round(worst * 1e3, 1), 'window_ms': window_s * 1e3,
-            'gaps': over[:MAX_GAPS]}
+            'gaps': listed[:MAX_GAPS]}
 
 
 def machine_stall_near(probe: Optional[Dict], since_ns: int, age_ms: float) -> float:
     """
     Return the lateness (ms) the probe saw in the ``age_ms`` before ``since_ns`` (+5 ms).
 
-    Counts the listed wake-ups later than a tick: the time the machine held a ready
+    Sums the listed wake-ups (later than ``LIST_MS``): the time the machine held a ready
     SCHED_FIFO thread off every core while the input went stale.
     """
     if not probe or not probe.get('gaps'):
@@ -133,13 +138,14 @@ def after_stall(probe: Optional[Dict], times_ns: Sequence[int],
     """
     Count the ``times_ns`` that fall in a probe stall or within ``window_ms`` after it.
 
-    A stall is a listed wake-up later than a tick: from its deadline (the wake-up time
-    less its lateness) to ``window_ms`` after the wake-up (what queued up meanwhile takes
+    A stall is a wake-up later than a tick (``TICK_MS``): from its deadline (the wake-up
+    time less its lateness) to ``window_ms`` after the wake-up (what queued up meanwhile takes
     that long to work off). None without the probe's result.
     """
     if probe is None or 'gaps' not in probe:
         return None
-    spans = sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps'])
+    spans = sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps']
+                   if lt > TICK_MS)
     starts = [s for s, _ in spans]
     n = 0
     for t in times_ns:
