@@ -47,7 +47,7 @@ SECONDS = {
     'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (2.0, 20.0),
     'lockstep': (6.0, 20.0),
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
-    'recorder': (2.0, 10.0), 'sched': (3.0, 30.0),
+    'recorder': (2.0, 10.0), 'sched': (2.0, 30.0),
 }
 #: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
 #: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
