@@ -173,3 +173,29 @@ def test_the_imperfection_draw_is_logged_in_diagnostics_and_follows_the_seed(ros
         for b in bridges:
             b.close()
             b.destroy_node()
+
+
+def test_realtime_counts_a_step_late_only_well_after_its_deadline(ros_context):
+    # Synthetic wall-clock times: the steady timer wakes just after a deadline (on time),
+    # or the answer comes 2 ms after it (late: counted), or never (missed after a period).
+    bridge = _bridge(ros_context, realtime=True)
+    try:
+        dt = bridge.dt_ns * 1e-9
+        # in the past of the real steady clock, which each step's publish stamps
+        # (_sent_at): the ticks after the last one asserted here wait for their answers
+        t0 = time.monotonic() - 1000.0
+        bridge._wall_first, bridge._sent_at = t0, t0
+        bridge._latest_cmd_ns = bridge._t_ns()           # tick 0 answered
+        bridge._realtime_advance(t0 + dt + 0.0001)       # 0.1 ms after its deadline
+        assert (bridge.ticks, bridge.late_steps, bridge.missed_ticks) == (1, 0, 0)
+        bridge._latest_cmd_ns = bridge._t_ns()           # tick 1 answered late
+        bridge._realtime_advance(t0 + 2 * dt + 0.002)    # 2 ms after its deadline
+        assert (bridge.ticks, bridge.late_steps, bridge.missed_ticks) == (2, 1, 0)
+        bridge._sent_at = t0 + 2 * dt + 0.002            # tick 2 never answered
+        bridge._realtime_advance(t0 + 3 * dt + 0.001)    # due, but waits for its answer
+        assert bridge.ticks == 2
+        bridge._realtime_advance(t0 + 3 * dt + 0.002 + dt)   # a period unanswered
+        assert (bridge.ticks, bridge.late_steps, bridge.missed_ticks) == (3, 1, 1)
+    finally:
+        bridge.close()
+        bridge.destroy_node()

@@ -18,12 +18,12 @@ Lockstep (default), a state machine that never blocks in a callback:
 
 ``realtime``: tick k is due at the absolute wall-clock deadline ``t0 + (k + 1) *
 control_dt`` (steady clock; no drift, no per-tick sleep error; checked by a steady timer
-and on every answer). A due tick whose answer is in is stepped (after its deadline:
-counted ``late_steps``), and a twin behind the wall clock catches up as fast as the
-answers come; a tick still unanswered a whole period after it was published is stepped
-with the latest command (``missed_ticks``). A lag beyond ``REALTIME_RESYNC_S`` (a paused
-process) is dropped and counted in ``overruns``. Same seed, same commands -> same run
-(lockstep).
+and on every answer). A due tick whose answer is in is stepped (more than ``TIMER_SLACK``
+of a period after its deadline: counted ``late_steps``), and a twin behind the wall clock
+catches up as fast as the answers come; a tick still unanswered a whole period after it
+was published is stepped with the latest command (``missed_ticks``). A lag beyond
+``REALTIME_RESYNC_S`` (a paused process) is dropped and counted in ``overruns``. Same
+seed, same commands -> same run (lockstep).
 
 Imperfections: ``sim_config``'s ``imperfections`` are drawn once with ``seed`` (the draw is
 logged at start-up and published in the ``/diagnostics`` values ``imperfection.*``, so a
@@ -172,7 +172,7 @@ class SimBridge(Node):
         self._imp_values = self.world.imp.as_values()
         self.ticks = 0              # ticks stepped
         self.missed_ticks = 0
-        self.late_steps = 0         # realtime: stepped after the deadline, with the answer
+        self.late_steps = 0         # realtime: stepped > TIMER_SLACK after the deadline
         self.overruns = 0           # realtime: lag dropped (the process was suspended)
         self.answered_ticks = 0
         self.rejected = 0
@@ -361,7 +361,9 @@ class SimBridge(Node):
             lag = 0.0
         while lag > -TIMER_SLACK * dt and not (self._finished or self._closed):
             if self._latest_cmd_ns == self._t_ns():
-                if lag > 0.0:
+                if lag > TIMER_SLACK * dt:
+                    # the answer came (or this process ran) well after the deadline; the
+                    # timer's own wake-up just after it is not late
                     self.late_steps += 1
             elif now - self._sent_at >= dt:
                 self.missed_ticks += 1                          # a period unanswered
