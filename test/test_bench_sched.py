@@ -116,3 +116,15 @@ def test_late_ticks_in_or_just_after_a_machine_stall_are_counted():
     assert bench_sched.after_stall({'gaps': []}, lates) == 0
     assert bench_sched.after_stall(None, lates) is None
     assert bench_sched.after_stall(probe, []) == 0
+
+
+def test_the_probe_lines_say_when_nothing_was_recorded():
+    empty = bench_sched.summarise([], 1e-3)
+    assert bench._sched_line(empty) == 'other: no wake-up recorded'
+    r = {'schema': 1, 'quick': True, 'date': '2026-12-16T00:00:00', 'command': 'x',
+         'machine': {'cpu_model': 'cpu', 'cores': 2, 'python': '3.11',
+                     'load_avg_1min_at_start': 0.0},
+         'hardware': {'machine': empty}, 'ratios': {}, 'targets': {}}
+    assert 'no wake-up recorded' in bench.markdown(r)
+    full = bench_sched.summarise(_wakes({100: 12.0}), 1e-3, 'fifo 50')
+    assert '1 wake-ups over 5 ms' in bench._sched_line(full)

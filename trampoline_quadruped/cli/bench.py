@@ -881,6 +881,8 @@ def _print(r: dict) -> None:
 
 def _sched_line(d: dict) -> str:
     """One line of the scheduling-latency probe's figures."""
+    if not d.get('wakeups'):
+        return f"{d.get('policy')}: no wake-up recorded"
     return (f"{d.get('policy')}, {d.get('period_ms')} ms period: late p50 {d.get('p50_ms')} / "
             f"p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms, {d.get('over_5ms')} wake-ups "
             f"over 5 ms ({d.get('over_5ms_per_min')}/min), at most "
@@ -936,7 +938,7 @@ def markdown(r: dict) -> str:
     d = _get(r, 'hardware', 'machine')
     if d and 'error' not in d:
         out += ['', f"The machine's own scheduling latency (`cli/bench_sched.py`, "
-                f'{d["seconds"]:g} s alone): {_sched_line(d)}.']
+                f"{d.get('seconds', 0):g} s alone): {_sched_line(d)}."]
     for layout in ('one', 'separate'):
         d = _get(r, 'hardware', layout, 'machine')
         if d and 'error' not in d:
