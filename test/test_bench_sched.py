@@ -29,11 +29,42 @@ def test_the_summary_counts_lost_ticks_and_the_worst_window():
     assert bench_sched.summarise([], 1e-3) == {'policy': 'other', 'wakeups': 0}
 
 
-def test_sampling_wakes_on_deadlines_and_a_refused_policy_is_said():
+class _FakeTime:
+    """A steady clock that sleeps exactly, except for stalls {sleep number: extra s}."""
+
+    def __init__(self, stalls):
+        self.now, self.sleeps, self.stalls = 1000.0, 0, stalls
+
+    def monotonic(self):
+        return self.now
+
+    def sleep(self, s):
+        self.sleeps += 1
+        self.now += s + self.stalls.get(self.sleeps, 0.0)
+
+
+def test_sampling_wakes_on_absolute_deadlines_and_skips_those_a_stall_passed(monkeypatch):
+    clock = _FakeTime({3: 0.0125})                 # the third sleep oversleeps 12.5 ms
+    monkeypatch.setattr(bench_sched, 'time', clock)
+    wakes = bench_sched.sample(0.02, 1e-3)
+    late_ms = [round(lt * 1e3, 3) for _, lt in wakes]
+    # on time, on time, 12.5 ms late; the deadlines that stall passed are not sampled
+    # (no burst of catch-up wake-ups), then on time again up to the 20th deadline
+    assert late_ms[:3] == [0.0, 0.0, 12.5] and set(late_ms[3:]) == {0.0}
+    deadlines = [round((d - 1000.0) * 1e3, 3) for d, _ in wakes]
+    assert deadlines == [1.0, 2.0, 3.0] + [float(k) for k in range(16, 21)]
+    stop = bench_sched.threading.Event()
+    stop.set()
+    assert bench_sched.sample(10.0, 1e-3, stop) == []     # a set stop: nothing sampled
+
+
+def test_sampling_on_the_real_clock_and_a_refused_policy_is_said():
     wakes = bench_sched.sample(0.05, 1e-3)
-    assert 1 <= len(wakes) <= 50
     deadlines = [d for d, _ in wakes]
-    assert deadlines == sorted(deadlines) and all(lt > -1e-4 for _, lt in wakes)
+    # deadlines are whole periods apart; Linux never wakes a sleeper early
+    assert all(abs(round((b - a) * 1e3) - (b - a) * 1e3) < 1e-6
+               for a, b in zip(deadlines, deadlines[1:]))
+    assert all(lt > -1e-4 for _, lt in wakes) and wakes
     # priority 0 is not a SCHED_FIFO priority: refused, and the result says so
     assert bench_sched.set_fifo(0).startswith('other (SCHED_FIFO 0 refused')
     assert bench_sched.set_fifo(None) == 'other'

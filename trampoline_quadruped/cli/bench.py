@@ -131,13 +131,17 @@ class Progress:
             time.sleep(min(0.5, max(0.0, end - time.monotonic())))
 
 
-def _stats_ms(values_ns: Sequence[int]) -> Dict[str, float]:
+def _stats_ms(values_ns: Sequence[float], quantiles: Sequence[float] = (50, 99)
+              ) -> Dict[str, float]:
+    """Count, percentiles (keys ``p50_ms``, ``p99_ms``, ``p999_ms`` for 99.9) and max, ms."""
     import numpy as np
+    keys = [f"p{f'{q:g}'.replace('.', '')}_ms" for q in quantiles]
     if not len(values_ns):
-        return {'n': 0, 'p50_ms': None, 'p99_ms': None, 'max_ms': None}
+        return {'n': 0, **dict.fromkeys(keys), 'max_ms': None}
     v = np.asarray(values_ns, dtype=float) * 1e-6
-    return {'n': int(v.size), 'p50_ms': round(float(np.percentile(v, 50)), 3),
-            'p99_ms': round(float(np.percentile(v, 99)), 3), 'max_ms': round(float(v.max()), 3)}
+    return {'n': int(v.size),
+            **{k: round(float(np.percentile(v, q)), 3) for k, q in zip(keys, quantiles)},
+            'max_ms': round(float(v.max()), 3)}
 
 
 def cpu_ticks(pid: int, tid: Optional[int] = None) -> Optional[int]:

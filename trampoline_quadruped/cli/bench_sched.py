@@ -87,12 +87,8 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
     """
     if not wakes:
         return {'policy': policy, 'wakeups': 0}
-    late_ms = sorted(w[1] * 1e3 for w in wakes)
-    n = len(late_ms)
-
-    def q(p):
-        return round(late_ms[min(n - 1, int(p * n))], 3)
-
+    from .bench import _stats_ms
+    stats = _stats_ms([lt * 1e9 for _, lt in wakes], (50, 99, 99.9))
     seconds = wakes[-1][0] - wakes[0][0] + period_s
     listed = [(int((d + lt) * 1e9), round(lt * 1e3, 2)) for d, lt in wakes
               if lt * 1e3 > LIST_MS]
@@ -108,8 +104,8 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
             j += 1
         worst = max(worst, acc)
     return {'policy': policy, 'seconds': round(seconds, 2), 'period_ms': period_s * 1e3,
-            'wakeups': n, 'p50_ms': q(0.5), 'p99_ms': q(0.99), 'p999_ms': q(0.999),
-            'max_ms': round(late_ms[-1], 2),
+            'wakeups': stats['n'], 'p50_ms': stats['p50_ms'], 'p99_ms': stats['p99_ms'],
+            'p999_ms': stats['p999_ms'], 'max_ms': stats['max_ms'],
             'over_1ms': len(listed),
             f'over_{tick_ms:g}ms': len(over),
             f'over_{tick_ms:g}ms_per_min': round(60.0 * len(over) / seconds, 1),
