@@ -196,6 +196,17 @@ def test_realtime_counts_a_step_late_only_well_after_its_deadline(ros_context):
         assert bridge.ticks == 2
         bridge._realtime_advance(t0 + 3 * dt + 0.002 + dt)   # a period unanswered
         assert (bridge.ticks, bridge.late_steps, bridge.missed_ticks) == (3, 1, 1)
+
+        # The deadlines lie on the steady timer's schedule: a callback 2 ms late (3 ms
+        # to its next call) anchors them 2 ms earlier, where the timer was due.
+        class _Timer:
+            def time_until_next_call(self):
+                return 3_000_000
+        real, bridge._timer = bridge._timer, _Timer()
+        try:
+            assert abs(bridge._timer_phase(50.0) - (50.0 - 0.002)) < 1e-12
+        finally:
+            bridge._timer = real
     finally:
         bridge.close()
         bridge.destroy_node()

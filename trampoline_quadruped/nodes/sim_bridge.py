@@ -281,7 +281,7 @@ class SimBridge(Node):
         now = time.monotonic()
         if self.realtime:
             if self._wall_first is None:
-                self._wall_first = now
+                self._wall_first = self._timer_phase(now)
                 self._publish_tick()
                 return
             self._realtime_advance(now)
@@ -357,8 +357,8 @@ class SimBridge(Node):
         lag = now - (self._wall_first + (self._k + 1) * dt)     # past the current deadline
         if lag > REALTIME_RESYNC_S:
             self.overruns += 1
-            self._wall_first = now - (self._k + 1) * dt           # drop the lag
-            lag = 0.0
+            self._wall_first = self._timer_phase(now) - (self._k + 1) * dt   # drop the lag
+            lag = now - (self._wall_first + (self._k + 1) * dt)
         while lag > -TIMER_SLACK * dt and not (self._finished or self._closed):
             if self._latest_cmd_ns == self._t_ns():
                 if lag > TIMER_SLACK * dt:
@@ -372,6 +372,19 @@ class SimBridge(Node):
             self._step()
             self._publish_tick()
             lag -= dt
+
+    def _timer_phase(self, now: float) -> float:
+        """
+        Return when the steady timer was due last (it was due at ``now`` when on time).
+
+        The deadlines are laid on the timer's own schedule: anchored at a callback that
+        came late instead, every later callback would come before its deadline by that much,
+        and each tick would wait for the next callback, most of a period after it.
+        """
+        left = self._timer.time_until_next_call()
+        if left is None:
+            return now
+        return now + left * 1e-9 - self.dt_ns * 1e-9
 
     def _step(self) -> None:
         self._waiting = False
