@@ -6,15 +6,16 @@ When each sensor message was published and when the mux took it, in the running 
         --duration 40 --summary-json run.json --quiet
 
 takes ``trampoline run``'s own arguments (one process only). It wraps, before the nodes
-are built: the IMU driver's publication (monotonic time, the sample's stamp), the
-foot-switch driver's publications (and whether from the main thread, the executor's, or
-the reader thread) and its executor timer, and ``foot_mux``'s receipt of ``/imu/data``
-(with the stamp) and ``/foot_contacts`` and its watchdog timer. At the end it writes them
-to ``TRACE_OUT`` (``time.monotonic_ns()``, the clock of ``trampoline run``'s
+are built: the IMU driver's publication (monotonic time, the sample's stamp); each
+generator's receipt of the sample and its answer (after the publication); the foot-switch
+driver's publications (and whether from the main thread, the executor's, or the reader
+thread) and its executor timer; ``foot_mux``'s receipt of ``/imu/data`` (with the stamp),
+of each answer and of ``/foot_contacts``, and its watchdog timer. At the end it writes
+them to ``TRACE_OUT`` (``time.monotonic_ns()``, the clock of ``trampoline run``'s
 ``safe_since_mono_ns`` and ``late_tick_mono_ns``) and prints, per path, publication to
 receipt p50 / p99 / max and the timers' gaps. A wrapper adds about a microsecond a call.
-Asserts nothing. docs/PERFORMANCE.md ("/foot_contacts from the reader thread") has what
-it showed.
+Asserts nothing. docs/PERFORMANCE.md ("The scheduler's view of the latches") has what it
+showed.
 """
 import atexit
 import collections
@@ -25,17 +26,22 @@ import threading
 import time
 
 from trampoline_quadruped.nodes import foot_mux, foot_switch_driver, imu_driver
+from trampoline_quadruped.ros.tick_node import TickNode
 
 _trace: dict = collections.defaultdict(list)
 _now = time.monotonic_ns
 
 
-def _wrap(cls, name, record):
+def _wrap(cls, name, record, after=False):
     fn = getattr(cls, name)
 
     def wrapped(self, *args):
-        record(self, *args)
-        return fn(self, *args)
+        if not after:
+            record(self, *args)
+        out = fn(self, *args)
+        if after:
+            record(self, *args)
+        return out
     setattr(cls, name, wrapped)
 
 
@@ -47,6 +53,13 @@ def _install() -> None:
     _wrap(foot_mux.FootMux, '_on_contacts',
           lambda self, buf: _trace['mux_contacts'].append(_now()))
     _wrap(foot_mux.FootMux, '_watchdog', lambda self: _trace['mux_watchdog'].append(_now()))
+    stamp = foot_mux.header_stamp_ns
+    _wrap(TickNode, '_on_imu', lambda self, buf: _trace['gen_imu'].append(
+        (self.node_name, _now(), stamp(buf))))
+    _wrap(TickNode, '_tick', lambda self, t, rpy, gyro: _trace['gen_out'].append(
+        (self.node_name, _now(), t)), after=True)
+    _wrap(foot_mux.FootMux, '_on_input', lambda self, name, buf: _trace['mux_input'].append(
+        (name, _now(), stamp(buf))))
     fs = foot_switch_driver.FootSwitchDriver
     _wrap(fs, '_periodic', lambda self: _trace['contacts_timer'].append(_now()))
     _wrap(fs, '_publish', lambda self, state: _trace['contacts_pub'].append(
@@ -77,6 +90,15 @@ def _report() -> None:
         if i < len(rx):
             contacts[main].append((rx[i] - t) * 1e-6)
     print('path_trace: /imu/data publication -> foot_mux: ' + _quantiles(imu), file=sys.stderr)
+    names = {'gait_generator': 'gait', 'balance_generator': 'balance',
+             'motion_generator': 'motion'}
+    out = {(names.get(n, n), st): t for n, t, st in _trace['gen_out']}
+    for node, short in names.items():
+        taken = [(t - pub[st]) * 1e-6 for n, t, st in _trace['gen_imu'] if n == node and st in pub]
+        sent = [(t - out[(name, st)]) * 1e-6 for name, t, st in _trace['mux_input']
+                if name == short and (name, st) in out]
+        print(f'path_trace: /imu/data publication -> {node}: {_quantiles(taken)}; its '
+              f'answer -> foot_mux: {_quantiles(sent)}', file=sys.stderr)
     for main, name in ((False, 'reader thread'), (True, 'main thread')):
         print(f'path_trace: /foot_contacts from the {name} -> foot_mux (next receipt): '
               + _quantiles(contacts[main]), file=sys.stderr)

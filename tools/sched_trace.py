@@ -14,8 +14,8 @@ core) / asleep over the recording and in the WINDOW_MS (8) before each late tick
 held the cores while it waited, and the freezes: stretches of more than FREEZE_MS (2)
 with no context switch on any CPU while a task waited and a CPU was idle, which a
 running kernel does not do (a virtual machine whose vCPUs the host did not run), with
-those in the 100 ms before the latch. Asserts nothing. docs/PERFORMANCE.md ("/foot_contacts
-from the reader thread") has what it showed.
+those in the 100 ms before the latch. Asserts nothing. docs/PERFORMANCE.md ("The
+scheduler's view of the latches") has what it showed.
 """
 import collections
 import json
