@@ -9,13 +9,11 @@ oldest first. A stale input, a non-finite value or too much tilt latches the saf
 
 Staleness is judged by a watchdog timer every ``WATCHDOG_PERIOD_S``. The IMU is stale
 when none was received for ``stale_timeout``. A generator is stale when an IMU sample
-that this node received ``stale_timeout`` before the check was due (not when it ran) is
-still unanswered by it (its outputs carry the stamps of the samples they answer), so a
-backlog in the executor, where the IMU sample and the generator's answer wait in the same
-queue, is not taken for a dead generator: the answers to samples taken after the check
-was due may still be queued behind it (a dead generator is then caught that much later);
-a generator silent for ``RX_BACKSTOP`` x ``stale_timeout`` is stale whatever its stamps
-say. When the watchdog itself ran late (this process did not run for more than
+that this node received ``stale_timeout`` ago is still unanswered by it (its outputs carry
+the stamps of the samples they answer), so a backlog in the executor, where the IMU
+sample and the generator's answer wait in the same queue, is not taken for a dead
+generator; a generator silent for ``RX_BACKSTOP`` x ``stale_timeout`` is stale whatever
+its stamps say. When the watchdog itself ran late (this process did not run for more than
 ``STALL_PERIODS`` periods: the OS scheduler, a busy core) or right after such a run (a
 queued repeat), the inputs that arrived meanwhile are still queued behind it: that check
 is skipped (counted as a stall, with the longest one, on /diagnostics) and the next
@@ -144,9 +142,7 @@ class FootMux(Node):
         self.foot_positions_publishers = 1
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._deadline = self._make_deadline(self.core.params.input_deadline)
-        self._watchdog_timer = self.create_timer(WATCHDOG_PERIOD_S, self._watchdog)
-        #: when the watchdog is due next (node clock ns; from the timer after each call)
-        self._watchdog_next_due: Optional[int] = None
+        self.create_timer(WATCHDOG_PERIOD_S, self._watchdog)
         self.diagnostics = diag.Diagnostics(self, 'safety', self.status)
 
     def _params_changed(self, values):
@@ -175,29 +171,19 @@ class FootMux(Node):
             self._seen_since_ns = self._now_ns()
         return seen
 
-    def _check_stale(self, due: Optional[int] = None) -> None:
+    def _check_stale(self) -> None:
         if not self._all_seen():
             return
         now = self._now_ns()
         if now - self._seen_since_ns < ARM_DELAY_S * 1e9:
             return
-        due = now if due is None else min(due, now)
         limit_ns = self.core.params.stale_timeout * 1e9
         ages = {'imu': (now - self.last_rx_ns['imu']) * 1e-9}
         for name in INPUTS:
             answered = self._answered[name]
-            # The oldest IMU sample this generator has not answered yet, among those we got
-            # by the time this check was due, and its age then. In one process an answer
-            # is queued when the generator computes it, before this node takes the sample
-            # (its IMU callback runs after the generators'), and the executor's queue runs
-            # in order: so an answer to a sample taken before the check was due is ahead
-            # of the check, and one still missing then is a generator that failed. A later
-            # sample's answer may still wait in the queue behind this check (an executor
-            # some samples behind, short of a core: it latched "gait stale" with every
-            # answer sent, docs/PERFORMANCE.md).
-            waiting = next((rx for stamp, rx in self._imu_log
-                            if stamp > answered and rx <= due), None)
-            age = 0 if waiting is None else due - waiting
+            # the oldest IMU sample this generator has not answered yet, when we got it
+            waiting = next((rx for stamp, rx in self._imu_log if stamp > answered), None)
+            age = 0 if waiting is None else now - waiting
             silent = now - self.last_rx_ns[name]
             if silent > RX_BACKSTOP * limit_ns:
                 age = max(age, silent)
@@ -321,9 +307,6 @@ class FootMux(Node):
 
     def _watchdog(self) -> None:
         now = self._now_ns()
-        # When this call was due: the timer's next call as it stood after the last one (a
-        # call late by more than a period is due at the first time it missed).
-        due, self._watchdog_next_due = self._watchdog_next_due, self._next_watchdog_ns(now)
         last, self._last_watchdog_ns = self._last_watchdog_ns, now
         gap_ns = now - last if last is not None else WATCHDOG_PERIOD_S * 1e9
         period_ns = WATCHDOG_PERIOD_S * 1e9
@@ -339,14 +322,10 @@ class FootMux(Node):
             return
         self._skipped_check = False
         was = self.core.latched
-        self._check_stale(due)
+        self._check_stale()
         if self.core.latched and not was and self.rpy is not None:
             # Inputs stopped: command the safe stance now, stamped with the node clock.
             self._send(self.core.safe_stance, self._now_ns())
-
-    def _next_watchdog_ns(self, now: int) -> Optional[int]:
-        left = self._watchdog_timer.time_until_next_call()
-        return None if left is None else now + int(left)
 
     def _publish(self) -> None:
         self._deadline.cancel()
