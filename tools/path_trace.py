@@ -53,9 +53,9 @@ def _install() -> None:
     _wrap(foot_mux.FootMux, '_on_contacts',
           lambda self, buf: _trace['mux_contacts'].append(_now()))
     _wrap(foot_mux.FootMux, '_watchdog', lambda self: _trace['mux_watchdog'].append(_now()))
-    # each stale check: monotonic and node-clock time, and the due time it judged at
-    _wrap(foot_mux.FootMux, '_check_stale', lambda self, due=None: _trace['mux_check'].append(
-        (_now(), self._now_ns(), due)))
+    # each stale check: monotonic and node-clock time (the mux judges ages on the latter)
+    _wrap(foot_mux.FootMux, '_check_stale', lambda self: _trace['mux_check'].append(
+        (_now(), self._now_ns())))
     stamp = foot_mux.header_stamp_ns
     _wrap(TickNode, '_on_imu', lambda self, buf: _trace['gen_imu'].append(
         (self.node_name, _now(), stamp(buf))))

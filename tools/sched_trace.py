@@ -52,7 +52,7 @@ def parse(path: str, freeze_s: float):
                 if last_switch is not None and t - last_switch > freeze_s:
                     waiting = [p for p, (s, _) in state.items() if s == 'runnable' and p]
                     if waiting and any(tid == 0 for tid, _ in on_cpu.values()):
-                        freezes.append((last_switch, t - last_switch, len(waiting)))
+                        freezes.append((last_switch, t - last_switch))
                 last_switch = t
                 comm[nxt] = ncomm
                 set_state(prev, 'runnable' if pstate.startswith('R') else 'asleep', t)
@@ -113,13 +113,13 @@ def main(argv=None) -> int:
               f'{shares(before, len(late) * window)}')
         print('  on the CPUs while it waited: ' + ', '.join(
             f'{name} {tid} {v * 1e3:.1f} ms' for (tid, name), v in holders.most_common(6)))
-    total = sum(d for _, d, _ in freezes)
+    total = sum(d for _, d in freezes)
     print(f'freezes over {freeze * 1e3:.0f} ms: {len(freezes)}, {total * 1e3:.1f} ms in all, '
-          f'longest {max((d for _, d, _ in freezes), default=0) * 1e3:.2f} ms')
+          f'longest {max((d for _, d in freezes), default=0) * 1e3:.2f} ms')
     latch = summary.get('safe_since_mono_ns')
     if latch:
         at = latch * 1e-9
-        near = [(round((a - at) * 1e3, 1), round(d * 1e3, 2)) for a, d, _ in freezes
+        near = [(round((a - at) * 1e3, 1), round(d * 1e3, 2)) for a, d in freezes
                 if at - 0.1 <= a <= at]
         print(f'latch "{summary.get("safe_reason")}": freezes in the 100 ms before it '
               f'(ms before, length ms): {near}')

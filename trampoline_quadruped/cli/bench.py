@@ -52,10 +52,10 @@ SECONDS = {
 #: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
 #: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
 SCHED_PRIORITY = 50
+SCHED_PERIOD_MS = (1.0, 2.0)
 #: hardware runs: late ticks count from this long after the first IMU sample (the drivers
 #: start last in separate processes; about where the CPU window starts in both layouts)
 HARDWARE_SETTLE_S = 3.0
-SCHED_PERIOD_MS = (1.0, 2.0)
 RECORDER_RATES_HZ = (200.0, 400.0, 800.0, 1600.0)
 #: the issue's targets on a 2-core machine: name -> (description, comparison, value)
 TARGETS = {

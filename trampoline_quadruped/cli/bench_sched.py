@@ -26,6 +26,8 @@ import threading
 import time
 from typing import Dict, List, Optional, Sequence
 
+from ..ros.realtime import check_priority
+
 #: a wake-up later than this lost a control tick (the loop's period)
 TICK_MS = 5.0
 #: the window over which lost time is summed (a stale limit is 30-40 ms)
@@ -140,13 +142,18 @@ def after_stall(probe: Optional[Dict], times_ns: Sequence[int],
     """
     if probe is None or 'gaps' not in probe:
         return None
-    spans = sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps']
-                   if lt > TICK_MS)
-    starts = [s for s, _ in spans]
+    merged: List[List[float]] = []          # the stalls' spans, overlapping ones joined
+    for lo, hi in sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps']
+                         if lt > TICK_MS):
+        if merged and lo <= merged[-1][1]:
+            merged[-1][1] = max(merged[-1][1], hi)
+        else:
+            merged.append([lo, hi])
+    starts = [lo for lo, _ in merged]
     n = 0
     for t in times_ns:
-        i = bisect.bisect_right(starts, t)
-        if any(spans[k][0] <= t <= spans[k][1] for k in range(max(0, i - 8), i)):
+        i = bisect.bisect_right(starts, t) - 1
+        if i >= 0 and t <= merged[i][1]:
             n += 1
     return n
 
@@ -163,9 +170,12 @@ def main(argv=None) -> int:
     if not (a.seconds > 0 and a.period_ms > 0):
         print('bench_sched: --seconds and --period-ms must be > 0', file=sys.stderr)
         return 2
-    if a.priority is not None and not 1 <= a.priority <= 99:
-        print('bench_sched: --priority must be 1-99', file=sys.stderr)
-        return 2
+    if a.priority is not None:
+        try:
+            check_priority(a.priority)
+        except ValueError as exc:
+            print(f'bench_sched: {exc}', file=sys.stderr)
+            return 2
     # SIGINT / SIGTERM end the sampling early; the result is still written
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
