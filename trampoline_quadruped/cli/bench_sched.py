@@ -26,7 +26,7 @@ import threading
 import time
 from typing import Dict, List, Optional, Sequence
 
-from ..ros.realtime import check_priority
+from ..ros.realtime import PRIORITY_MAX, PRIORITY_MIN
 
 #: a wake-up later than this lost a control tick (the loop's period)
 TICK_MS = 5.0
@@ -170,12 +170,9 @@ def main(argv=None) -> int:
     if not (a.seconds > 0 and a.period_ms > 0):
         print('bench_sched: --seconds and --period-ms must be > 0', file=sys.stderr)
         return 2
-    if a.priority is not None:
-        try:
-            check_priority(a.priority)
-        except ValueError as exc:
-            print(f'bench_sched: {exc}', file=sys.stderr)
-            return 2
+    if a.priority is not None and not PRIORITY_MIN <= a.priority <= PRIORITY_MAX:
+        print(f'bench_sched: --priority must be {PRIORITY_MIN}-{PRIORITY_MAX}', file=sys.stderr)
+        return 2
     # SIGINT / SIGTERM end the sampling early; the result is still written
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
