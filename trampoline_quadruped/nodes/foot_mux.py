@@ -21,6 +21,13 @@ regular one decides; a run of late checks is judged every other time. A dead inp
 still caught within ``stale_timeout`` + 2 periods; a stalled controller alone does not
 latch the stance (measured before: a 35 ms garbage collection did, mid-hop).
 
+Before it latches on a stale input (IMU, generator or contacts), the mux takes what is
+already received but still queued on its own subscriptions, runs those callbacks in the
+order the messages were received, and judges again (``_take_queued``): in one busy
+executor an answer can wait in this node's queue behind other callbacks while the watchdog
+runs on time. A dead input has nothing queued. Counted on /diagnostics as
+``stale_rechecks``, ``stale_averted`` and ``queued_taken``.
+
 ``/foot_contacts`` is judged the same way, by the same watchdog: the contacts are stale
 when the oldest IMU sample received since the newest contacts message was received more
 than ``contacts_timeout`` ago (``/foot_contacts stale``), so a dead foot-switch board or
@@ -51,6 +58,7 @@ import time
 from typing import Dict, Optional
 
 from geometry_msgs.msg import PolygonStamped
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -75,6 +83,8 @@ STALL_PERIODS = 2.0
 RX_BACKSTOP = 4.0
 #: IMU samples remembered for the generators' answer check (320 ms at 200 Hz)
 IMU_LOG = 64
+#: at most this many queued messages are taken from one subscription before a latch
+QUEUED_MAX = 64
 #: late ticks whose monotonic time is kept (``late_mono_ns``; 20 s of all-late ticks)
 LATE_LOG = 4096
 #: the stale check arms this long after every input has been heard once (start-up stalls
@@ -119,7 +129,8 @@ class FootMux(Node):
         self._seen_since_ns: Optional[int] = None
         self.counters = {'published': 0, 'imu_rejected': 0, 'inputs_rejected': 0,
                          'waiting_ticks': 0, 'safe_ticks': 0, 'stalls': 0,
-                         'contacts_rejected': 0, 'time_jumps': 0}
+                         'contacts_rejected': 0, 'time_jumps': 0,
+                         'stale_rechecks': 0, 'stale_averted': 0, 'queued_taken': 0}
         self.max_stall_ms = 0.0
         #: monotonic ns of the latest LATE_LOG late ticks (what the bench holds against the
         #: machine's own stalls)
@@ -132,13 +143,15 @@ class FootMux(Node):
         self._decode = RawDecoders()
         # Serialized messages in and out (ros/cdr.py): the 200 Hz path skips rclpy's
         # per-field message conversion.
-        for name, topic in TOPICS.items():
-            self.create_subscription(PolygonStamped, topic,
-                                     lambda buf, n=name: self._on_input(n, buf), RELIABLE,
-                                     raw=True)
-        self.create_subscription(Imu, IMU, self._on_imu, SENSOR, raw=True)
-        self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, SENSOR,
-                                 raw=True)
+        # (kept for _take_queued, which without receive times runs them in this order)
+        self._inputs = [
+            self.create_subscription(Imu, IMU, self._on_imu, SENSOR, raw=True),
+            self.create_subscription(JointState, FOOT_CONTACTS, self._on_contacts, SENSOR,
+                                     raw=True)]
+        self._inputs += [self.create_subscription(
+            PolygonStamped, topic, lambda buf, n=name: self._on_input(n, buf), RELIABLE,
+            raw=True) for name, topic in TOPICS.items()]
+        self._draining = False
         self.foot_positions_publishers = 1
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._deadline = self._make_deadline(self.core.params.input_deadline)
@@ -177,6 +190,20 @@ class FootMux(Node):
         now = self._now_ns()
         if now - self._seen_since_ns < ARM_DELAY_S * 1e9:
             return
+        ages = self._ages(now)
+        if (not self.core.latched
+                and max(ages.values()) > self.core.params.stale_timeout
+                and self._take_queued()):
+            now = self._now_ns()
+            ages = self._ages(now)
+            if max(ages.values()) <= self.core.params.stale_timeout:
+                self.counters['stale_averted'] += 1
+        self.core.check_ages(ages)
+        if not self.core.latched:
+            self._check_contacts(now)
+
+    def _ages(self, now: int) -> Dict[str, float]:
+        """Each input's age by the stale rule (s): the IMU's since it was last received."""
         limit_ns = self.core.params.stale_timeout * 1e9
         ages = {'imu': (now - self.last_rx_ns['imu']) * 1e-9}
         for name in INPUTS:
@@ -188,11 +215,19 @@ class FootMux(Node):
             if silent > RX_BACKSTOP * limit_ns:
                 age = max(age, silent)
             ages[name] = age * 1e-9
-        self.core.check_ages(ages)
-        if not self.core.latched:
-            self._check_contacts(now)
+        return ages
 
     def _check_contacts(self, now: int) -> None:
+        contacts_ns = self.core.params.contacts_timeout * 1e9
+        age = self._contacts_age(now)
+        if age > contacts_ns and self._take_queued():
+            age = self._contacts_age(self._now_ns())
+            if age <= contacts_ns:
+                self.counters['stale_averted'] += 1
+        if age > contacts_ns:
+            self._contacts_stale(age)
+
+    def _contacts_age(self, now: int) -> int:
         # the oldest IMU sample received since the newest contacts message, when we got it
         contacts_ns = self.core.params.contacts_timeout * 1e9
         waiting = self._imu_after_contacts_rx
@@ -200,8 +235,44 @@ class FootMux(Node):
         silent = now - self.last_rx_ns['contacts']
         if silent > RX_BACKSTOP * contacts_ns:
             age = max(age, silent)
-        if age > contacts_ns:
-            self._contacts_stale(age)
+        return age
+
+    def _take_queued(self) -> int:
+        """
+        Run the input callbacks on every message already received but not yet delivered.
+
+        Called only when an input looks stale, before latching: in one busy executor an
+        answer or a sample can wait in this node's own queue behind other callbacks, and
+        an input that was sent and received is not a dead one. Messages are taken from
+        each subscription (at most its queue) and run in the order they were received;
+        the executor later finds those queues empty. A dead input has nothing queued.
+
+        :returns: how many messages were taken (0 while already taking them).
+        """
+        if self._draining:
+            return 0
+        self.counters['stale_rechecks'] += 1
+        got = []
+        for sub in self._inputs:
+            for _ in range(QUEUED_MAX):
+                try:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
+                except InvalidHandle:
+                    break
+                if taken is None:
+                    break
+                msg, info = taken
+                got.append((info.get('received_timestamp') or 0, len(got), sub.callback, msg))
+        got.sort(key=lambda g: (g[0], g[1]))
+        self._draining = True
+        try:
+            for _, _, callback, msg in got:
+                callback(msg)
+        finally:
+            self._draining = False
+        self.counters['queued_taken'] += len(got)
+        return len(got)
 
     def _contacts_check_now(self, now: int) -> bool:
         """Tell whether an IMU sample may judge the contacts (armed, no stall of ours)."""
@@ -259,6 +330,7 @@ class FootMux(Node):
     def _on_imu(self, buf: bytes) -> None:
         self.last_rx_ns['imu'] = self._now_ns()
         stamp_ns = None
+        judge_contacts = False
         try:
             t = imu_tick(buf)         # decoded once for the controller nodes of a process
             stamp_ns = t.stamp_ns
@@ -286,12 +358,14 @@ class FootMux(Node):
                 rx = self.last_rx_ns['imu']
                 if self._imu_after_contacts_rx is None:
                     self._imu_after_contacts_rx = rx
-                elif not self.core.latched and self._contacts_check_now(rx):
-                    self._check_contacts(rx)     # a tick sooner than the watchdog
+                elif not self.core.latched and not self._draining:
+                    judge_contacts = self._contacts_check_now(rx)
             self._imu_log.append((stamp_ns, self.last_rx_ns['imu']))
         if self.assembler.full():
             self._publish()                          # the oldest tick never completed
         self.assembler.imu(stamp_ns)
+        if judge_contacts:
+            self._check_contacts(rx)                 # a tick sooner than the watchdog
         if self.core.latched:
             while self.assembler.pending is not None:
                 self._publish()
