@@ -75,6 +75,8 @@ def test_sim_run_separate_processes_exchange_messages(tmp_path):
     assert s['samples'] >= 300
     assert s['hops'] >= 1
     assert s['missed_ticks'] < 0.2 * s['samples']
+    # the mux's own counters, from its /diagnostics in another process
+    assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int), s
 
 
 def test_ctrl_c_stops_everything_and_finishes_the_bag(tmp_path):

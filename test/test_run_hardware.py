@@ -43,6 +43,7 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
         # The controller ran on the IMU's ticks and the feet's contacts...
         assert s['samples'] > 200, s
         assert s['safe_stance'] is False, s['safe_reason']
+        assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int)
         # ...and its stance command reached every servo as goal ticks via IK + calibration.
         robot = load_robot_config()
         q = LegKinematics(robot).inverse(robot.nominal_stance).q.reshape(-1)

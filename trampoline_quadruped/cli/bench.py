@@ -550,6 +550,7 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'late_tick_mono_ns': s.get('late_tick_mono_ns'),
             'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
             'latch_mono_ns': s.get('safe_since_mono_ns'),
+            'mux_stalls': s.get('mux_stalls'), 'mux_stale_averted': s.get('mux_stale_averted'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
             'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}
 

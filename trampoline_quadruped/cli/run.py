@@ -32,6 +32,10 @@ CLASSES = {
 #: GIL switch interval while the graph runs: Python's default, 5 ms (one tick), set
 #: explicitly (0.5 ms did not change the realtime twin's missed ticks: docs/PERFORMANCE.md).
 SWITCH_INTERVAL_S = 0.005
+#: foot_mux counters copied into the summary (its own key, the summary's name): the
+#: watchdog's skipped checks after a stall of the process, and the stale verdicts taken
+#: back because the input was in the mux's queue
+MUX_KEPT = (('stalls', 'mux_stalls'), ('stale_averted', 'mux_stale_averted'))
 #: The paper's hopping numbers (SPEC section 7) printed beside the twin's.
 PAPER = {
     'stance_s': ('about 0.10 s', 0.10), 'flight_s': ('about 0.25 s', 0.25),
@@ -347,6 +351,7 @@ def _extra_in_process(nodes, t_wall0) -> dict:
     extra.update(late_ticks=int(mux.assembler.counters['late_ticks']),
                  safe_stance=bool(mux.core.latched), safe_reason=mux.core.reason,
                  safe_since_mono_ns=mux.core.latched_mono_ns,
+                 **{name: int(mux.counters[key]) for key, name in MUX_KEPT},
                  mux_counters={**mux.assembler.counters, **mux.core.counters,
                                **mux.counters})
     return extra
@@ -512,7 +517,8 @@ def _run_processes(args, files: List[str]) -> int:
                                 ('sim_bridge', 'late_steps', 'late_steps'),
                                 ('sim_bridge', 'rtf', 'rtf'),
                                 ('foot_mux', 'assembler_late_ticks', 'late_ticks'),
-                                ('foot_mux', 'latched', 'safe_stance')):
+                                ('foot_mux', 'latched', 'safe_stance'),
+                                *(('foot_mux', key, name) for key, name in MUX_KEPT)):
             v = monitor.diag_value(node, key)
             if v is not None:
                 extra[name] = (v == 'True' if name == 'safe_stance' else
