@@ -221,6 +221,32 @@ def test_foot_switch_reader_wakes_about_once_a_debounce(feet_graph):
     assert drv.parser.bad_crc == 0 and drv.parser.lost_frames == 0
 
 
+def test_foot_switch_reader_covers_a_starved_timer(feet_graph):
+    # The executor that runs the 200 Hz timer is behind (here: the timer stopped): the
+    # reader thread republishes the live state once the last publication is 15 ms old.
+    sim, g = feet_graph
+    drv = g.driver
+    assert g.wait(lambda: len(g.msgs['/foot_contacts']) >= 20, 4.0)
+    assert drv.backstop_publishes <= 5            # the timer on time: hardly ever
+    drv._timer.cancel()
+    time.sleep(0.05)
+    n, b0, t0 = len(g.msgs['/foot_contacts']), drv.backstop_publishes, time.monotonic()
+    time.sleep(0.5)
+    got = [t for t, _ in g.msgs['/foot_contacts'][n:]]
+    assert drv.backstop_publishes - b0 >= 15, drv.backstop_publishes - b0
+    assert len(got) >= 15 and got[0] - t0 < 0.1
+    gaps = [b - a for a, b in zip(got, got[1:])]
+    print(f'timer stopped: {len(got)} messages in 0.5 s, longest gap {max(gaps) * 1e3:.0f} ms')
+    # A board that stops sends nothing and the reader publishes nothing.
+    sim.unplug()
+    time.sleep(0.1)
+    n = len(g.msgs['/foot_contacts'])
+    time.sleep(0.2)
+    assert len(g.msgs['/foot_contacts']) == n
+    sim.replug()
+    drv._timer.reset()
+
+
 def test_foot_switch_corrupt_frames_and_unplug(feet_graph):
     sim, g = feet_graph
     sim.corrupt_every = 7

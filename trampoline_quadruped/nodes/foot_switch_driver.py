@@ -17,6 +17,9 @@ from ..ros.qos import FOOT_CONTACTS, SENSOR
 from ..ros.spin import run_node
 
 NAME = 'foot_switch_driver'
+#: the reader thread republishes the state itself when the timer's last publication is
+#: this many publish periods old (the executor that runs the timer is behind)
+BACKSTOP_PERIODS = 3.0
 STOPPED = 'stopped'
 FROZEN = 'frozen'
 
@@ -40,6 +43,13 @@ class FootSwitchDriver(Node):
     not live nothing is published (the mux's contacts timeout fires), ``/diagnostics``
     is ERROR with the reason (sent at once on the transition), and the next advancing frame
     recovers.
+
+    The timer runs on the executor, which in one busy process can fall tens of ms behind
+    (measured: two timer calls in 80 ms, and "/foot_contacts stale" at the mux with the
+    board live). So while the board is live, a read with an advancing frame republishes
+    the state from the reader thread when the last publication is ``BACKSTOP_PERIODS``
+    publish periods old (counted as ``backstop_publishes``). Publishing from the reader
+    on every read instead cost CPU and latched more (docs/PERFORMANCE.md).
     """
 
     def __init__(self, **kwargs):
@@ -58,6 +68,8 @@ class FootSwitchDriver(Node):
         #: monotonic time [s] of the last /foot_contacts publication
         self.last_publish_mono: Optional[float] = None
         self.published = 0
+        #: publications of the reader thread because the timer was late
+        self.backstop_publishes = 0
         self.freezes = 0
         self.stops = 0
         #: (``None`` / ``'stopped'`` / ``'frozen'``, monotonic s) of the last state change
@@ -86,7 +98,7 @@ class FootSwitchDriver(Node):
 
     def _on_data(self, data: bytes) -> None:
         period_ns = int(1e9 / self.params.values['board_rate'])
-        changed = False
+        changed = advanced = False
         now = time.monotonic()
         with self._lock:
             frames = self.parser.feed(data)
@@ -96,6 +108,7 @@ class FootSwitchDriver(Node):
                 if f.advance is not None:
                     self._board_ns += f.advance * period_ns
                 changed |= self.debouncer.update(f.pressed, self._board_ns)
+                advanced = True
                 self.last_advance_mono = now
                 self._repeats_at_advance = self.parser.repeated_frames
             if frames:
@@ -107,7 +120,12 @@ class FootSwitchDriver(Node):
                                  self.parser.pending)
         if want != self.transport.min_read:
             self.transport.set_min_read(want)
-        if changed:
+        last = self.last_publish_mono
+        backstop = (not changed and advanced and self._problem_kind is None
+                    and last is not None
+                    and now - last > BACKSTOP_PERIODS / self.params.values['publish_rate'])
+        if changed or backstop:
+            self.backstop_publishes += backstop
             self.last_publish_mono = now
             self._publish(state)
 
@@ -156,7 +174,9 @@ class FootSwitchDriver(Node):
         values.update(self.parser.stats())
         now = time.monotonic()
         adv = self.last_advance_mono
-        values.update({'published': self.published, 'debounced_changes': self.debouncer.changes,
+        values.update({'published': self.published,
+                       'backstop_publishes': self.backstop_publishes,
+                       'debounced_changes': self.debouncer.changes,
                        'contacts': ''.join('1' if s else '0' for s in self.debouncer.state),
                        'last_seq': self.parser.last_seq, 'freezes': self.freezes,
                        'stops': self.stops,
