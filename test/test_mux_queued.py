@@ -181,3 +181,21 @@ def test_a_silent_imu_is_still_caught(fed):
     fed.advance(last + 35 * MS)               # nothing sent, nothing queued
     assert fed.mux.core.latched and 'imu stale (35 ms' in fed.mux.core.reason, \
         fed.mux.core.reason
+
+
+def test_time_going_back_in_the_queue_latches_that_and_nothing_breaks(fed):
+    # A queued IMU sample stamped before the one the mux took: the take runs it, which
+    # latches "time jumped back" and forgets the history; the check then stops there.
+    fed.arm()
+    fed.align(odd=True)
+    stamp = T0 + fed.k * TICK
+    fed.advance(stamp)
+    fed.send_sample(stamp)
+    assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
+    fed.send_sample(stamp - 50 * MS)          # a /clock restart, say
+    fed.k += 1
+    time.sleep(0.05)
+    fed.advance(stamp + 35 * MS)
+    assert fed.mux.core.latched and 'time jumped back' in fed.mux.core.reason, \
+        fed.mux.core.reason
+    assert fed.mux.counters['time_jumps'] == 1

@@ -194,6 +194,8 @@ class FootMux(Node):
         if (not self.core.latched
                 and max(ages.values()) > self.core.params.stale_timeout
                 and self._take_queued()):
+            if self.core.latched or not self._all_seen():
+                return          # a message taken latched, or forgot the history
             now = self._now_ns()
             ages = self._ages(now)
             if max(ages.values()) <= self.core.params.stale_timeout:
@@ -221,6 +223,8 @@ class FootMux(Node):
         contacts_ns = self.core.params.contacts_timeout * 1e9
         age = self._contacts_age(now)
         if age > contacts_ns and self._take_queued():
+            if self.core.latched or not self._all_seen():
+                return          # a message taken latched, or forgot the history
             age = self._contacts_age(self._now_ns())
             if age <= contacts_ns:
                 self.counters['stale_averted'] += 1
