@@ -125,7 +125,7 @@ class Fed:
             self.send_sample(stamp + j * TICK)
             self.answer(stamp + j * TICK, dead)
         self.k += queued + 1
-        time.sleep(0.05)          # delivered to the queues, not to the callbacks
+        time.sleep(0.1)           # delivered to the queues, not to the callbacks
         self.advance(stamp + lag_ns)
         return queued
 
@@ -194,7 +194,7 @@ def test_time_going_back_in_the_queue_latches_that_and_nothing_breaks(fed):
     assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
     fed.send_sample(stamp - 50 * MS)          # a /clock restart, say
     fed.k += 1
-    time.sleep(0.05)
+    time.sleep(0.1)
     fed.advance(stamp + 35 * MS)
     assert fed.mux.core.latched and 'time jumped back' in fed.mux.core.reason, \
         fed.mux.core.reason
