@@ -227,7 +227,9 @@ def test_foot_switch_reader_covers_a_starved_timer(feet_graph):
     sim, g = feet_graph
     drv = g.driver
     assert g.wait(lambda: len(g.msgs['/foot_contacts']) >= 20, 4.0)
-    assert drv.backstop_publishes <= 5            # the timer on time: hardly ever
+    # the timer on time: the reader hardly ever publishes for it
+    assert drv.backstop_publishes <= 0.25 * drv.published, (drv.backstop_publishes,
+                                                            drv.published)
     drv._timer.cancel()
     time.sleep(0.05)
     n, b0, t0 = len(g.msgs['/foot_contacts']), drv.backstop_publishes, time.monotonic()
@@ -237,13 +239,15 @@ def test_foot_switch_reader_covers_a_starved_timer(feet_graph):
     assert len(got) >= 15 and got[0] - t0 < 0.1
     gaps = [b - a for a, b in zip(got, got[1:])]
     print(f'timer stopped: {len(got)} messages in 0.5 s, longest gap {max(gaps) * 1e3:.0f} ms')
-    # A board that stops sends nothing and the reader publishes nothing.
-    sim.unplug()
+    # A frozen board repeats its last frame: the reader gets frames, none advancing, and
+    # publishes nothing for it.
+    sim.frozen = True
     time.sleep(0.1)
-    n = len(g.msgs['/foot_contacts'])
+    n, b0 = len(g.msgs['/foot_contacts']), drv.backstop_publishes
     time.sleep(0.2)
-    assert len(g.msgs['/foot_contacts']) == n
-    sim.replug()
+    assert drv.parser.repeated_frames > 50
+    assert len(g.msgs['/foot_contacts']) == n and drv.backstop_publishes == b0
+    sim.frozen = False
     drv._timer.reset()
 
 

@@ -56,6 +56,12 @@ class Fed:
             for p in (self.imu_pub, self.contacts_pub, *self.input_pubs.values())))
         self.k = 0
         self._next_watchdog = T0 + PERIOD
+        # The receive times of queued messages are the middleware's (system clock); the
+        # test says how long ago they were received by setting the mux's system clock
+        # (``wall_age``) instead of relying on how fast this machine runs the test.
+        self.wall_age = 0
+        self._sent_wall = time.time_ns()
+        self.mux._wall_ns = lambda: self._sent_wall + self.wall_age
 
     def close(self):
         self.g.close()
@@ -125,7 +131,8 @@ class Fed:
             self.send_sample(stamp + j * TICK)
             self.answer(stamp + j * TICK, dead)
         self.k += queued + 1
-        time.sleep(0.1)           # delivered to the queues, not to the callbacks
+        self._sent_wall = time.time_ns()
+        time.sleep(0.01)          # delivered to the queues, not to the callbacks
         self.advance(stamp + lag_ns)
         return queued
 
@@ -175,11 +182,39 @@ def test_a_dead_generator_is_still_caught_behind_a_queue(fed):
 
 
 def test_a_silent_imu_is_still_caught(fed):
+    # The IMU goes silent while the contacts go on (queued): the take runs them, and
+    # the IMU is still stale.
     fed.arm()
     fed.align(odd=False)                      # the last sample taken was an odd one
     last = T0 + (fed.k - 1) * TICK
-    fed.advance(last + 35 * MS)               # nothing sent, nothing queued
+    for j in range(1, 8):
+        fed.contacts_pub.publish(fed._contacts.encode(*fed._split(last + j * TICK),
+                                                      [1.0] * 4))
+    fed._sent_wall = time.time_ns()
+    time.sleep(0.01)                          # delivered to the queues
+    fed.advance(last + 35 * MS)
     assert fed.mux.core.latched and 'imu stale (35 ms' in fed.mux.core.reason, \
+        fed.mux.core.reason
+    assert fed.mux.counters['queued_taken'] >= 1
+
+
+def test_the_last_sample_of_a_dead_imu_keeps_its_receive_time(fed):
+    # The IMU's last sample waited in the queue 40 ms before the check took it: it counts
+    # as received 40 ms ago, so the IMU is stale now, not 30 ms later.
+    fed.arm()
+    fed.align(odd=True)
+    stamp = T0 + fed.k * TICK
+    fed.advance(stamp)
+    fed.send_sample(stamp)
+    assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
+    fed.answer(stamp)
+    fed.send_sample(stamp + TICK)             # the last one; then nothing
+    fed.k += 2
+    fed._sent_wall = time.time_ns()
+    time.sleep(0.01)                          # delivered to the queues
+    fed.wall_age = 40 * MS
+    fed.advance(stamp + 35 * MS)
+    assert fed.mux.core.latched and 'imu stale (4' in fed.mux.core.reason, \
         fed.mux.core.reason
 
 
@@ -194,8 +229,51 @@ def test_time_going_back_in_the_queue_latches_that_and_nothing_breaks(fed):
     assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
     fed.send_sample(stamp - 50 * MS)          # a /clock restart, say
     fed.k += 1
-    time.sleep(0.1)
+    fed._sent_wall = time.time_ns()
+    time.sleep(0.01)                          # delivered to the queues
     fed.advance(stamp + 35 * MS)
     assert fed.mux.core.latched and 'time jumped back' in fed.mux.core.reason, \
         fed.mux.core.reason
     assert fed.mux.counters['time_jumps'] == 1
+
+
+def _imu_only_ticks(fed, n):
+    """``n`` samples answered on time, with no /foot_contacts."""
+    for _ in range(n):
+        stamp = T0 + fed.k * TICK
+        fed.advance(stamp)
+        published = fed.mux.counters['published']
+        fed.imu_pub.publish(fed._imu.encode(*fed._split(stamp), (0.0, 0.0, 0.0, 1.0),
+                                            (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
+        assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
+        fed.answer(stamp)
+        assert fed.g.spin_until(lambda: fed.mux.counters['published'] > published, 5)
+        fed.k += 1
+
+
+@pytest.mark.parametrize('take', [True, False], ids=['take', 'no-take'])
+def test_contacts_queued_behind_an_imu_sample_are_not_stale(fed, take):
+    # The executor hands the mux an IMU sample while the contacts sent before it still
+    # wait in the queue: the sample's own contacts check (inside the IMU callback) takes
+    # them. Without the take, the same order latches "/foot_contacts stale".
+    fed.arm()
+    fed.align(odd=True)
+    fed.tick_on_time()                        # contacts and IMU at t
+    t = T0 + (fed.k - 1) * TICK
+    _imu_only_ticks(fed, 8)                   # t + 5 .. t + 40 ms, no contacts
+    if not take:
+        fed.mux._take_queued = lambda: 0
+    fed.contacts_pub.publish(fed._contacts.encode(*fed._split(t + 41 * MS), [1.0] * 4))
+    fed._sent_wall = time.time_ns()
+    time.sleep(0.01)                          # delivered to the queue
+    fed.advance(t + 42 * MS)                  # last watchdog at t + 35 ms: under 40
+    assert not fed.mux.core.latched, fed.mux.core.reason
+    fed.mux._on_imu(fed._imu.encode(*fed._split(t + 42 * MS), (0.0, 0.0, 0.0, 1.0),
+                                    (0.0, 0.0, 0.0), (0.0, 0.0, 9.81)))
+    if take:
+        assert not fed.mux.core.latched, fed.mux.core.reason
+        assert fed.mux.counters['stale_averted'] == 1
+        assert fed.mux.counters['queued_taken'] == 1
+    else:
+        assert fed.mux.core.latched and '/foot_contacts stale (42 ms' in \
+            fed.mux.core.reason, fed.mux.core.reason

@@ -23,7 +23,8 @@ latch the stance (measured before: a 35 ms garbage collection did, mid-hop).
 
 Before it latches on a stale input (IMU, generator or contacts), the mux takes what is
 already received but still queued on its own subscriptions, runs those callbacks in the
-order the messages were received, and judges again (``_take_queued``): in one busy
+order the messages were received (each as received then), and judges again
+(``_take_queued``): in one busy
 executor an answer can wait in this node's queue behind other callbacks while the watchdog
 runs on time. A dead input has nothing queued. Counted on /diagnostics as
 ``stale_rechecks``, ``stale_averted`` and ``queued_taken``.
@@ -152,6 +153,8 @@ class FootMux(Node):
             PolygonStamped, topic, lambda buf, n=name: self._on_input(n, buf), RELIABLE,
             raw=True) for name, topic in TOPICS.items()]
         self._draining = False
+        self._taken_rx_ns: Optional[int] = None   # receive time of a message being taken
+        self._wall_ns = time.time_ns              # the clock of the receive times
         self.foot_positions_publishers = 1
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._deadline = self._make_deadline(self.core.params.input_deadline)
@@ -177,6 +180,11 @@ class FootMux(Node):
         h = self._clock_handle
         with h:
             return h.get_now().nanoseconds
+
+    def _rx_ns(self) -> int:
+        """When the message being handled was received (node clock): now, or when taken."""
+        rx = self._taken_rx_ns
+        return self._now_ns() if rx is None else rx
 
     def _all_seen(self) -> bool:
         seen = all(v is not None for v in self.last_rx_ns.values())
@@ -250,6 +258,9 @@ class FootMux(Node):
         an input that was sent and received is not a dead one. Messages are taken from
         each subscription (at most its queue) and run in the order they were received;
         the executor later finds those queues empty. A dead input has nothing queued.
+        Each message counts as received when the middleware received it (its age in the
+        queue, by the system clock, taken off the node clock), so the last message of an
+        input that then died keeps its true age and latches on time.
 
         :returns: how many messages were taken (0 while already taking them).
         """
@@ -257,7 +268,7 @@ class FootMux(Node):
             return 0
         self.counters['stale_rechecks'] += 1
         got = []
-        for sub in self._inputs:
+        for order, sub in enumerate(self._inputs):
             for _ in range(QUEUED_MAX):
                 try:
                     with sub.handle:
@@ -267,14 +278,24 @@ class FootMux(Node):
                 if taken is None:
                     break
                 msg, info = taken
-                got.append((info.get('received_timestamp') or 0, len(got), sub.callback, msg))
-        got.sort(key=lambda g: (g[0], g[1]))
+                try:
+                    stamp = header_stamp_ns(msg)
+                except ValueError:
+                    stamp = 0                         # the callback counts it as rejected
+                # receive order; without receive times, stamp order with each sample
+                # before the answers to it
+                got.append((info.get('received_timestamp') or 0, stamp, order, len(got),
+                            sub.callback, msg))
+        got.sort(key=lambda g: g[:4])
+        now, wall = self._now_ns(), self._wall_ns()
         self._draining = True
         try:
-            for _, _, callback, msg in got:
+            for received, _, _, _, callback, msg in got:
+                self._taken_rx_ns = now - max(0, wall - received) if received else now
                 callback(msg)
         finally:
             self._draining = False
+            self._taken_rx_ns = None
         self.counters['queued_taken'] += len(got)
         return len(got)
 
@@ -306,7 +327,7 @@ class FootMux(Node):
         except ValueError:
             self.counters['contacts_rejected'] += 1
             return
-        self.last_rx_ns['contacts'] = self._now_ns()
+        self.last_rx_ns['contacts'] = self._rx_ns()
         self._contacts_ns = stamp_ns
         self._imu_after_contacts_rx = None
 
@@ -316,7 +337,7 @@ class FootMux(Node):
         self.counters['published'] += 1
 
     def _on_input(self, name: str, buf: bytes) -> None:
-        self.last_rx_ns[name] = self._now_ns()
+        self.last_rx_ns[name] = self._rx_ns()
         try:
             stamp_ns, _, arr = self._decode.polygon(buf, name)
         except ValueError as exc:
@@ -332,7 +353,7 @@ class FootMux(Node):
             self._publish()
 
     def _on_imu(self, buf: bytes) -> None:
-        self.last_rx_ns['imu'] = self._now_ns()
+        self.last_rx_ns['imu'] = self._rx_ns()
         stamp_ns = None
         judge_contacts = False
         try:
