@@ -110,6 +110,20 @@ class Fed:
         while self.k % 2 != odd:
             self.tick_on_time()
 
+    def take_one(self) -> int:
+        """Let the mux take the next sample, an odd one (its stamp is returned)."""
+        self.align(odd=True)
+        stamp = T0 + self.k * TICK
+        self.advance(stamp)
+        self.send_sample(stamp)
+        assert self.g.spin_until(lambda: self.mux.assembler.pending == stamp, 5)
+        return stamp
+
+    def queued(self):
+        """Mark what was just sent as received now and let it reach the queues."""
+        self._sent_wall = time.time_ns()
+        time.sleep(0.01)
+
     def fall_behind(self, lag_ns, dead=()):
         """
         Let the mux take sample k and queue the next ``lag_ns`` of samples and answers.
@@ -120,19 +134,14 @@ class Fed:
         Sample k is an odd one (stamp 5 ms past a watchdog period): with a 35 ms lag the
         watchdog runs 5, 15, 25 and 35 ms after the mux took it.
         """
-        self.align(odd=True)
-        stamp = T0 + self.k * TICK
-        self.advance(stamp)
-        self.send_sample(stamp)
-        assert self.g.spin_until(lambda: self.mux.assembler.pending == stamp, 5)
+        stamp = self.take_one()
         self.answer(stamp, dead)
         queued = int(lag_ns // TICK)
         for j in range(1, queued + 1):
             self.send_sample(stamp + j * TICK)
             self.answer(stamp + j * TICK, dead)
         self.k += queued + 1
-        self._sent_wall = time.time_ns()
-        time.sleep(0.01)          # delivered to the queues, not to the callbacks
+        self.queued()
         self.advance(stamp + lag_ns)
         return queued
 
@@ -190,8 +199,7 @@ def test_a_silent_imu_is_still_caught(fed):
     for j in range(1, 8):
         fed.contacts_pub.publish(fed._contacts.encode(*fed._split(last + j * TICK),
                                                       [1.0] * 4))
-    fed._sent_wall = time.time_ns()
-    time.sleep(0.01)                          # delivered to the queues
+    fed.queued()
     fed.advance(last + 35 * MS)
     assert fed.mux.core.latched and 'imu stale (35 ms' in fed.mux.core.reason, \
         fed.mux.core.reason
@@ -202,16 +210,11 @@ def test_the_last_sample_of_a_dead_imu_keeps_its_receive_time(fed):
     # The IMU's last sample waited in the queue 40 ms before the check took it: it counts
     # as received 40 ms ago, so the IMU is stale now, not 30 ms later.
     fed.arm()
-    fed.align(odd=True)
-    stamp = T0 + fed.k * TICK
-    fed.advance(stamp)
-    fed.send_sample(stamp)
-    assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
+    stamp = fed.take_one()
     fed.answer(stamp)
     fed.send_sample(stamp + TICK)             # the last one; then nothing
     fed.k += 2
-    fed._sent_wall = time.time_ns()
-    time.sleep(0.01)                          # delivered to the queues
+    fed.queued()
     fed.wall_age = 40 * MS
     fed.advance(stamp + 35 * MS)
     assert fed.mux.core.latched and 'imu stale (4' in fed.mux.core.reason, \
@@ -222,15 +225,10 @@ def test_time_going_back_in_the_queue_latches_that_and_nothing_breaks(fed):
     # A queued IMU sample stamped before the one the mux took: the take runs it, which
     # latches "time jumped back" and forgets the history; the check then stops there.
     fed.arm()
-    fed.align(odd=True)
-    stamp = T0 + fed.k * TICK
-    fed.advance(stamp)
-    fed.send_sample(stamp)
-    assert fed.g.spin_until(lambda: fed.mux.assembler.pending == stamp, 5)
+    stamp = fed.take_one()
     fed.send_sample(stamp - 50 * MS)          # a /clock restart, say
     fed.k += 1
-    fed._sent_wall = time.time_ns()
-    time.sleep(0.01)                          # delivered to the queues
+    fed.queued()
     fed.advance(stamp + 35 * MS)
     assert fed.mux.core.latched and 'time jumped back' in fed.mux.core.reason, \
         fed.mux.core.reason
@@ -264,8 +262,7 @@ def test_contacts_queued_behind_an_imu_sample_are_not_stale(fed, take):
     if not take:
         fed.mux._take_queued = lambda: 0
     fed.contacts_pub.publish(fed._contacts.encode(*fed._split(t + 41 * MS), [1.0] * 4))
-    fed._sent_wall = time.time_ns()
-    time.sleep(0.01)                          # delivered to the queue
+    fed.queued()
     fed.advance(t + 42 * MS)                  # last watchdog at t + 35 ms: under 40
     assert not fed.mux.core.latched, fed.mux.core.reason
     fed.mux._on_imu(fed._imu.encode(*fed._split(t + 42 * MS), (0.0, 0.0, 0.0, 1.0),
