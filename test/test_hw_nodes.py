@@ -228,6 +228,7 @@ def test_foot_switch_reader_covers_a_starved_timer(feet_graph):
     drv = g.driver
     assert g.wait(lambda: len(g.msgs['/foot_contacts']) >= 20, 4.0)
     # the timer on time: the reader hardly ever publishes for it
+    print(f'timer on time: {drv.backstop_publishes} of {drv.published} from the reader')
     assert drv.backstop_publishes <= 0.25 * drv.published, (drv.backstop_publishes,
                                                             drv.published)
     drv._timer.cancel()

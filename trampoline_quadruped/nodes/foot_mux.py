@@ -152,8 +152,8 @@ class FootMux(Node):
         self._inputs += [self.create_subscription(
             PolygonStamped, topic, lambda buf, n=name: self._on_input(n, buf), RELIABLE,
             raw=True) for name, topic in TOPICS.items()]
-        self._draining = False
-        self._taken_rx_ns: Optional[int] = None   # receive time of a message being taken
+        #: receive time of the message being taken (None: not taking the queue)
+        self._taken_rx_ns: Optional[int] = None
         self._wall_ns = time.time_ns              # the clock of the receive times
         self.foot_positions_publishers = 1
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -199,14 +199,13 @@ class FootMux(Node):
         if now - self._seen_since_ns < ARM_DELAY_S * 1e9:
             return
         ages = self._ages(now)
-        if (not self.core.latched
-                and max(ages.values()) > self.core.params.stale_timeout
-                and self._take_queued()):
-            if self.core.latched or not self._all_seen():
-                return          # a message taken latched, or forgot the history
-            now = self._now_ns()
+        limit = self.core.params.stale_timeout
+        if not self.core.latched and max(ages.values()) > limit:
+            now = self._now_after_take(now)
+            if now is None:
+                return
             ages = self._ages(now)
-            if max(ages.values()) <= self.core.params.stale_timeout:
+            if max(ages.values()) <= limit:
                 self.counters['stale_averted'] += 1
         self.core.check_ages(ages)
         if not self.core.latched:
@@ -230,10 +229,11 @@ class FootMux(Node):
     def _check_contacts(self, now: int) -> None:
         contacts_ns = self.core.params.contacts_timeout * 1e9
         age = self._contacts_age(now)
-        if age > contacts_ns and self._take_queued():
-            if self.core.latched or not self._all_seen():
-                return          # a message taken latched, or forgot the history
-            age = self._contacts_age(self._now_ns())
+        if age > contacts_ns:
+            now = self._now_after_take(now)
+            if now is None:
+                return
+            age = self._contacts_age(now)
             if age <= contacts_ns:
                 self.counters['stale_averted'] += 1
         if age > contacts_ns:
@@ -248,6 +248,19 @@ class FootMux(Node):
         if silent > RX_BACKSTOP * contacts_ns:
             age = max(age, silent)
         return age
+
+    def _now_after_take(self, now: int) -> Optional[int]:
+        """
+        Take the queue after a stale verdict at ``now``; the node clock to judge again at.
+
+        ``now`` itself when nothing was queued (the verdict stands), None when a message
+        taken latched or forgot the history (time went back): nothing left to judge.
+        """
+        if not self._take_queued():
+            return now
+        if self.core.latched or not self._all_seen():
+            return None
+        return self._now_ns()
 
     def _take_queued(self) -> int:
         """
@@ -264,7 +277,7 @@ class FootMux(Node):
 
         :returns: how many messages were taken (0 while already taking them).
         """
-        if self._draining:
+        if self._taken_rx_ns is not None:
             return 0
         self.counters['stale_rechecks'] += 1
         got = []
@@ -288,13 +301,11 @@ class FootMux(Node):
                             sub.callback, msg))
         got.sort(key=lambda g: g[:4])
         now, wall = self._now_ns(), self._wall_ns()
-        self._draining = True
         try:
             for received, _, _, _, callback, msg in got:
                 self._taken_rx_ns = now - max(0, wall - received) if received else now
                 callback(msg)
         finally:
-            self._draining = False
             self._taken_rx_ns = None
         self.counters['queued_taken'] += len(got)
         return len(got)
@@ -383,7 +394,7 @@ class FootMux(Node):
                 rx = self.last_rx_ns['imu']
                 if self._imu_after_contacts_rx is None:
                     self._imu_after_contacts_rx = rx
-                elif not self.core.latched and not self._draining:
+                elif not self.core.latched and self._taken_rx_ns is None:
                     judge_contacts = self._contacts_check_now(rx)
             self._imu_log.append((stamp_ns, self.last_rx_ns['imu']))
         if self.assembler.full():
