@@ -1,6 +1,7 @@
 """Every node executable starts from the venv, survives a missing device, and ends on Ctrl-C."""
 import os
 from pathlib import Path
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,6 +12,19 @@ from rclpy.node import Node
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 HOPPING = str(ROOT / 'config' / 'hopping.yaml')
+
+
+def _native_stacks(pid: int) -> str:
+    """Every thread's C stack of a hung process (gdb), so a hang in the middleware shows."""
+    gdb = shutil.which('gdb')
+    if gdb is None:
+        return '(no gdb on PATH)'
+    try:
+        r = subprocess.run([gdb, '-p', str(pid), '-batch', '-ex', 'thread apply all bt 30'],
+                           capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired:
+        return '(gdb timed out)'
+    return (r.stdout + r.stderr)[-20000:]
 
 
 def test_each_node_starts_and_stops_on_sigint_and_sigterm(tmp_path, ros_context):
@@ -52,10 +66,12 @@ def test_each_node_starts_and_stops_on_sigint_and_sigterm(tmp_path, ros_context)
             except subprocess.TimeoutExpired:
                 p.send_signal(signal.SIGUSR1)          # its threads' stacks (faulthandler)
                 time.sleep(2.0)
+                native = _native_stacks(p.pid)
                 p.kill()
                 out, _ = p.communicate(timeout=10)
                 raise AssertionError(f'{name} did not stop within 20 s of the signal; its '
-                                     f'output and stacks:\n{out[-6000:]}') from None
+                                     f'output and Python stacks:\n{out[-6000:]}\n'
+                                     f'native stacks:\n{native}') from None
             assert p.returncode == 0, f'{name} exit {p.returncode}:\n{out}'
             assert 'Traceback' not in out, f'{name}:\n{out}'
     finally:
