@@ -305,6 +305,120 @@ def test_bad_parameters_are_refused(ctx, tmp_path):
             Parameter('output', value=str(tmp_path / 'y.mcap')), Parameter('topics', value=[''])])
 
 
+def test_close_records_what_is_queued_but_not_yet_delivered(ctx, tmp_path):
+    # A recorder in its own process lags its publishers by a few callbacks when it is
+    # stopped: what the middleware holds for it goes into the bag, in order, not lost.
+    out = tmp_path / 'queued.mcap'
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(out)), Parameter('topics', value=['/imu/data'])])
+    node = Node('queued_publisher', context=ctx)
+    ex = make_executor(ctx, 'single')
+    ex.add_node(rec)
+    ex.add_node(node)
+    try:
+        pub = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        assert spin_until(ex, lambda: pub.get_subscription_count() >= 1, 10.0)
+        n = 50
+        for i in range(n):
+            pub.publish(make_msg('/imu/data', i))
+        time.sleep(0.2)                      # received by the middleware, never spun
+        assert rec.received == 0
+        segments = rec.close()
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rec.destroy_node()
+    assert rec.drained == n and rec.dropped == 0
+    got = [m.angular_velocity.x for _, _, _, m in reader.decode_messages(segments[0])]
+    assert got == [float(i) for i in range(n)]
+
+
+def test_tap_records_this_processes_publishers_without_a_subscription(ctx, tmp_path):
+    # `trampoline run --record`: the recorder in the graph's process takes what the other
+    # nodes publish from their publishers (bytes or message objects), not through DDS
+    from rclpy.serialization import serialize_message
+    out = tmp_path / 'tap.mcap'
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(out)),
+        Parameter('topics', value=['/imu/data', '/foot_positions', '/robot_description',
+                                   '/diagnostics'])])
+    node = Node('tapped_publisher', context=ctx)
+    other = Node('elsewhere_publisher', context=ctx)
+    ex = make_executor(ctx, 'single')
+    for n in (rec, node, other):
+        ex.add_node(n)
+    try:
+        imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        feet = node.create_publisher(PolygonStamped, '/foot_positions', contract.RELIABLE)
+        urdf = node.create_publisher(String, '/robot_description', contract.LATCHED)
+        diag = node.create_publisher(DiagnosticArray, '/diagnostics', contract.RELIABLE)
+        urdf.publish(make_msg('/robot_description', 7))        # before the tap
+        assert rec.tap([node, rec]) == ['/foot_positions', '/imu/data']
+        # latched (sent before the tap) and shared topics stay subscribed
+        assert rec.subscribed_topics == ['/diagnostics', '/robot_description']
+        assert rec.received == 1                                # the URDF, taken at the tap
+        n = 40
+        t0 = time.time_ns()
+        for i in range(n):
+            imu.publish(serialize_message(make_msg('/imu/data', i)))     # bytes
+            feet.publish(make_msg('/foot_positions', i))                 # message object
+        t1 = time.time_ns()
+        assert rec.received == 1 + 2 * n                  # recorded in publish(), no spin
+        assert imu.get_subscription_count() == 0 and feet.get_subscription_count() == 0
+        msg = DiagnosticArray()
+        msg.status = [DiagnosticStatus(name='soak', message='3')]
+        diag.publish(msg)
+        assert spin_until(ex, lambda: rec.received >= 2 + 2 * n, 5.0)
+        # a publisher of a tapped topic in another node is not recorded: said, once
+        other.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        assert spin_until(
+            ex, lambda: rec._status()[2]['tapped_topics_published_elsewhere'] == 1, 5.0)
+        segments = rec.close()
+    finally:
+        ex.shutdown()
+        for n_ in (node, other, rec):
+            n_.destroy_node()
+    assert rec.dropped == 0
+    got = {}
+    for topic, log_ns, pub_ns, m in reader.decode_messages(segments[0]):
+        got.setdefault(topic, []).append((log_ns, pub_ns, index_of(topic, m)))
+    for topic in ('/imu/data', '/foot_positions'):
+        assert [i for _, _, i in got[topic]] == list(range(n)), topic
+        assert all(t0 <= log <= t1 and t0 <= pub <= t1 for log, pub, _ in got[topic])
+    assert [i for _, _, i in got['/robot_description']] == [7]
+    assert [i for _, _, i in got['/diagnostics'] if i is not None] == [3]
+    info = reader.bag_info(segments[0])
+    assert info.topics['/imu/data'].msg_type == 'sensor_msgs/msg/Imu'
+    assert 'best_effort' in info.segments[0].qos['/imu/data']
+
+
+def test_tap_under_sim_time_logs_at_the_clock_published_here(ctx, tmp_path):
+    # the twin publishes /clock then its sensors of that tick: a subscriber logs them at
+    # that tick's time (its clock has moved on /clock first); the tap does the same
+    from trampoline_quadruped.ros import cdr
+    out = tmp_path / 'tapsim.mcap'
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(out)), Parameter('use_sim_time', value=True),
+        Parameter('topics', value=['/imu/data', '/clock'])])
+    node = Node('sim_publisher', context=ctx)
+    try:
+        clock = node.create_publisher(Clock, '/clock', contract.RELIABLE)
+        imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        assert rec.tap([node]) == ['/clock', '/imu/data']
+        for k in range(5):
+            clock.publish(cdr.encode_clock(3, k * 5_000_000))
+            imu.publish(make_msg('/imu/data', k))
+        segments = rec.close()
+    finally:
+        node.destroy_node()
+        rec.destroy_node()
+    got = {}
+    for topic, log_ns, _, m in reader.decode_messages(segments[0]):
+        got.setdefault(topic, []).append(log_ns)
+    want = [3_000_000_000 + k * 5_000_000 for k in range(5)]
+    assert got['/clock'] == want and got['/imu/data'] == want
+
+
 #: a DiagnosticArray topic of its own: the recorder's /diagnostics would mix in
 DIAG = '/far/diagnostics'
 

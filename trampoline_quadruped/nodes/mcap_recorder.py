@@ -8,13 +8,22 @@ only stamps the receive time and queues the bytes; a writer thread does the file
 ``topics: ['all']`` records every topic, also ones that appear later (checked twice a
 second). ``/diagnostics`` reports written / dropped counters; SIGINT and SIGTERM finish the
 open segment.
+
+In the process of the graph (``trampoline run --record``), :meth:`McapRecorder.tap` records
+what the other nodes of the process publish straight from their publishers, instead of
+through the middleware: a delivery and a Python callback per message on the control loop's
+executor cost the lockstep twin a third of its speed.
 """
 import importlib
 import inspect
+import struct
+import threading
+import time
 from typing import Dict, List, Optional, Tuple
 
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+from rclpy.serialization import serialize_message
 
 from trampoline_quadruped.recording.msgdefs import DefinitionNotFoundError, \
     MessageDefinitionCache
@@ -27,6 +36,19 @@ from trampoline_quadruped.ros.spin import run_node
 
 NAME = 'mcap_recorder'
 DISCOVERY_PERIOD_S = 0.5
+CLOCK = '/clock'
+#: :meth:`McapRecorder.tap` waits at most this long for what its latched subscriptions
+#: have not got yet [s] (a latched sample of this process arrives within milliseconds; a
+#: topic published later, /tf_static on its first /joint_states, comes as usual)
+LATCHED_WAIT_S = 0.2
+#: topics other processes publish too (every node's diagnostics, teleop's commands, the
+#: twin's pushes, logs): :meth:`McapRecorder.tap` leaves them to the middleware
+SHARED_TOPICS = frozenset({'/diagnostics', '/cmd_vel', '/sim/push', '/rosout',
+                           '/parameter_events'})
+#: stopping: a round of takes that brought nothing after this wait ends the drain
+DRAIN_QUIET_S = 0.02
+#: stopping: the drain of the subscriptions' queues takes at most this long
+DRAIN_LIMIT_S = 1.0
 
 
 def _ns(duration) -> int:
@@ -77,6 +99,11 @@ class RawWithInfo:
         self._fn(self._topic, data, msg_info)
 
 
+def type_name_of(cls) -> str:
+    """Return ``'pkg/msg/Type'`` of a generated message class."""
+    return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
+
+
 def message_class(type_name: str):
     """``'pkg/msg/Type'`` -> the generated Python class; ValueError if not importable."""
     parts = type_name.split('/')
@@ -117,6 +144,15 @@ class McapRecorder(Node):
         self._fresh_qos: Dict[str, bool] = {}
         self._skipped: Dict[str, str] = {}
         self._closed = False
+        #: topics recorded from this process's publishers (:meth:`tap`): topic -> the
+        #: nodes that publish it here
+        self._tapped: Dict[str, List[str]] = {}
+        self._foreign_warned: set = set()
+        self._tap_clock_ns = 0              # the last /clock published here [ns] (tapped)
+        # DDS callbacks (executor) and tapped publishers (any thread) record through one lock
+        self._lock = threading.Lock()
+        #: messages taken from the subscriptions' queues at the stop (:meth:`drain`)
+        self.drained = 0
         self._rx_clock = self.get_clock()
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
         self._diag = Diagnostics(self, 'recording', self._status)
@@ -164,6 +200,107 @@ class McapRecorder(Node):
     @property
     def subscribed_topics(self) -> List[str]:
         return sorted(self._subs)
+
+    @property
+    def tapped_topics(self) -> List[str]:
+        """Topics recorded from this process's publishers (:meth:`tap`)."""
+        return sorted(self._tapped)
+
+    # -- the in-process tap -----------------------------------------------------------------
+    def tap(self, nodes) -> List[str]:
+        """
+        Record what ``nodes`` (of this process) publish straight from their publishers.
+
+        Each publisher of a topic this recorder records gets a ``publish`` that also queues
+        the message's CDR bytes here (serialized once where the node publishes a message
+        object), and the recorder drops its own subscription to that topic: no middleware
+        delivery, no callback on the executor. Log and publish times are the publish's (the
+        node clock under ``use_sim_time``, as for received messages). Not tapped, so still
+        recorded through the middleware: :data:`SHARED_TOPICS` (also published by other
+        processes) and transient-local topics (published before the tap, sent again to
+        each late subscriber). A publisher of a tapped topic in another process is not
+        recorded: the recorder warns once (:meth:`_discover`). Returns the tapped topics.
+        """
+        by_topic: Dict[str, list] = {}
+        for node in nodes:
+            if node is self:
+                continue
+            for pub in list(node.publishers):
+                by_topic.setdefault(pub.topic_name, []).append((node, pub))
+        latched = {t for t, pubs in by_topic.items() if any(
+            p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for _, p in pubs)}
+        # what those nodes have already sent on a latched topic comes first (the URDF
+        # before the tapped /joint_states it turns into /tf)
+        self._take_latched(latched)
+        for topic, pubs in sorted(by_topic.items()):
+            if (topic in self._tapped or topic in SHARED_TOPICS or topic in self._skipped
+                    or topic in latched or not (self._all or topic in self._wanted)):
+                continue
+            type_name = type_name_of(pubs[0][1].msg_type)
+            try:
+                definition = self._defs.full_text(type_name)
+            except DefinitionNotFoundError as exc:
+                self._skipped[topic] = str(exc)
+                self.get_logger().warning(f'not recording {topic}: {exc}')
+                continue
+            old = self._subs.pop(topic, None)
+            if old is not None:
+                self.destroy_subscription(old)
+            self._writer.add_topic(TopicInfo(
+                topic, type_name, definition,
+                qos_yaml([qos_info(p.qos_profile) for _, p in pubs]), self._type_hash(topic)))
+            self._fresh_qos[topic] = True
+            for _, pub in pubs:
+                self._wrap(pub, topic)
+            self._tapped[topic] = sorted({n.get_name() for n, _ in pubs})
+        return self.tapped_topics
+
+    def _take_latched(self, topics, timeout_s: float = LATCHED_WAIT_S) -> None:
+        """Run the first queued message of each subscription of this node on ``topics``."""
+        pending = [sub for sub in self.subscriptions if sub.topic_name in topics]
+        end = time.monotonic() + timeout_s
+        while pending and time.monotonic() < end:
+            for sub in list(pending):
+                with sub.handle:
+                    one = sub.handle.take_message(sub.msg_type, sub.raw)
+                if one is None:
+                    continue
+                pending.remove(sub)
+                if isinstance(sub.callback, RawWithInfo):
+                    sub.callback(*one)
+                else:
+                    sub.callback(one[0])
+            if pending:
+                time.sleep(0.005)
+
+    def _wrap(self, pub, topic: str) -> None:
+        publish, record = pub.publish, self._record_local
+
+        def tapped_publish(msg) -> None:
+            publish(msg)
+            record(topic, msg)
+
+        pub.publish = tapped_publish
+
+    def _record_local(self, topic: str, msg) -> None:
+        if self._closed:
+            return
+        data = msg if isinstance(msg, (bytes, bytearray)) else serialize_message(msg)
+        sent = time.time_ns()
+        with self._lock:
+            if not self._sim_time:
+                log = sent
+            else:
+                # The node clock, or the /clock this process has just published when the
+                # clock's own callback has not run yet: a subscriber records the twin's
+                # sensors of tick k at tick k's time, after that tick's /clock.
+                if topic == CLOCK and len(data) >= 12:
+                    sec, nsec = struct.unpack_from('<iI' if data[1] else '>iI', data, 4)
+                    self._tap_clock_ns = sec * 1_000_000_000 + nsec
+                # a /clock published here is never behind the node clock (2-3 us a call)
+                log = (self._tap_clock_ns if CLOCK in self._tapped
+                       else self._rx_clock.now().nanoseconds)
+            self._write(topic, log, data, sent)
 
     # -- subscriptions --------------------------------------------------------------------
     def _pub_infos(self, topic: str):
@@ -240,7 +377,14 @@ class McapRecorder(Node):
         return int(received), None if sent is None else int(sent)
 
     def _on_message(self, topic: str, data: bytes, msg_info=None) -> None:
+        with self._lock:
+            self._record(topic, data, msg_info)
+
+    def _record(self, topic: str, data: bytes, msg_info) -> None:
         now, sent = self._times(msg_info)
+        self._write(topic, now, data, sent)
+
+    def _write(self, topic: str, now: int, data: bytes, sent: Optional[int]) -> None:
         if not self._fresh_qos.get(topic, True):
             # First message: the publisher is matched, so its offered QoS is known now.
             self._fresh_qos[topic] = True
@@ -264,6 +408,9 @@ class McapRecorder(Node):
         for topic, types in graph:
             if not types:
                 continue
+            if topic in self._tapped:
+                self._warn_foreign(topic)
+                continue
             if topic in self._subs:
                 # A best-effort publisher appeared: a reliable request would not match it.
                 if self._sub_reliable.get(topic) and not self._request_reliable(topic):
@@ -280,26 +427,78 @@ class McapRecorder(Node):
                 continue
             self._subscribe(topic, types[0])
 
+    def _warn_foreign(self, topic: str) -> None:
+        """Warn once when a tapped topic also has a publisher this tap does not see."""
+        if topic in self._foreign_warned:
+            return
+        here = set(self._tapped[topic])
+        others = sorted({p.node_name for p in self._pub_infos(topic)} - here)
+        if others:
+            self._foreign_warned.add(topic)
+            self.get_logger().warning(
+                f'{topic} is recorded from the publishers of this process '
+                f'({", ".join(here)}); what {", ".join(others)} publishes on it is not')
+
     # -- diagnostics / shutdown -------------------------------------------------------------
     def _status(self):
         w = self._writer
         values = {'written': w.written, 'dropped': w.dropped,
                   'dropped_queue_full': w.dropped_queue,
                   'dropped_write_error': w.dropped_error, 'received': w.received,
+                  'drained_at_stop': self.drained,
                   'queue_depth': w.queue_depth, 'segments_finished': len(w.segments),
-                  'current_file': str(w.current_path or ''), 'topics': len(self._subs),
+                  'current_file': str(w.current_path or ''),
+                  'topics': len(self._subs) + len(self._tapped),
+                  'tapped_topics': len(self._tapped),
+                  'tapped_topics_published_elsewhere': len(self._foreign_warned),
                   'skipped_topics': len(self._skipped)}
         if w.error:
             return ERROR, w.error, values
         if w.dropped:
             return WARN, f'{w.dropped} messages dropped', values
-        return OK, f'recording {len(self._subs)} topics', values
+        return OK, f'recording {len(self._subs) + len(self._tapped)} topics', values
+
+    def drain(self, quiet_s: float = DRAIN_QUIET_S, limit_s: float = DRAIN_LIMIT_S) -> int:
+        """
+        Record what the middleware has received and the executor not yet delivered.
+
+        When the recorder stops, its subscriptions' queues can still hold messages: a
+        recorder in its own process lags its publishers by a few callbacks. Each queue is
+        taken until empty, again until a round of ``quiet_s`` brings nothing (messages
+        still on their way through loopback), for at most ``limit_s``. Returns how many.
+        """
+        taken, quiet = 0, False
+        end = time.monotonic() + limit_s
+        while time.monotonic() < end:
+            got = 0
+            for topic, sub in list(self._subs.items()):
+                for _ in range(self._depth):
+                    try:
+                        with sub.handle:
+                            one = sub.handle.take_message(sub.msg_type, sub.raw)
+                    except Exception:  # noqa: BLE001 - a handle already destroyed: stop here
+                        break
+                    if one is None:
+                        break
+                    self._on_message(topic, one[0], one[1])
+                    got += 1
+            taken += got
+            if got:
+                quiet = False
+                continue
+            if quiet:
+                break            # two empty rounds, ``quiet_s`` apart
+            quiet = True
+            time.sleep(quiet_s)
+        self.drained += taken
+        return taken
 
     def close(self) -> List:
         """Stop subscribing, drain the queue, finish the open segment; the segment paths."""
         if self._closed:
             return self.segments
         self._closed = True
+        self.drain()
         for sub in list(self._subs.values()):
             try:
                 self.destroy_subscription(sub)
