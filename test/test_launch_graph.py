@@ -52,6 +52,17 @@ def test_node_list_is_trampoline_runs_plus_the_state_publisher(mode, record):
         assert name in graph.CLASSES
 
 
+def test_separate_processes_keep_a_longer_hold_from_the_params_files(tmp_path):
+    # `trampoline run --separate-processes` waits for its own subscribers before tick 0;
+    # a params file that asks for more (a test or a user holding tick 0) is not lowered
+    hold = tmp_path / 'hold.yaml'
+    hold.write_text('sim_bridge:\n  ros__parameters:\n    min_imu_subscribers: 99\n')
+    args = graph.run_args('sim', None)
+    assert run._overrides('sim_bridge', args)['min_imu_subscribers'] == 5
+    args.params = [str(hold)]
+    assert run._overrides('sim_bridge', args)['min_imu_subscribers'] == 99
+
+
 def test_launch_files_import_only_the_known_launch_api():
     from trampoline_quadruped.cli import launch_description
     for path in [*LAUNCH.values(), Path(launch_description.__file__)]:

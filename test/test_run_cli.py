@@ -35,6 +35,8 @@ def test_sim_run_in_one_process_records_and_summarises(tmp_path):
     assert s['samples'] >= 580                      # 200 Hz for ~3 s, nothing lost
     assert s['hops'] >= 2 and s['tipped'] is False
     assert s['missed_ticks'] == 0 and s['late_ticks'] == 0
+    # every tick is in the bag, from tick 0 to the last
+    assert s['bag_missing_ticks'] == 0 and s['bag_dropped'] == 0, s
     # too short to skip the default 5 s settle: the steady part is the whole run
     assert s['samples_steady'] == s['samples'] and s['late_ticks_steady'] == 0
     assert 'paper' in r.stdout and 'about 0.10 s' in r.stdout
@@ -44,6 +46,12 @@ def test_sim_run_in_one_process_records_and_summarises(tmp_path):
     assert info.returncode == 0 and 'complete' in info.stdout, info.stdout + info.stderr
     for topic in ('/imu/data', '/foot_contacts', '/foot_positions', '/clock', '/sim/odom'):
         assert topic in info.stdout
+    # the recorder took this process's topics from their publishers (its /diagnostics)
+    from trampoline_quadruped.recording.reader import decode_messages
+    tapped = [int(v.value) for _, _, _, m in decode_messages(bag, ['/diagnostics'])
+              for st in m.status if st.name.startswith('mcap_recorder')
+              for v in st.values if v.key == 'tapped_topics']
+    assert tapped and min(tapped) >= 10, tapped
 
 
 def test_sim_run_records_into_a_new_bag_directory_and_reads_that_bag(tmp_path):

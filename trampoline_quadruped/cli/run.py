@@ -132,8 +132,10 @@ def _overrides(name: str, args) -> Dict[str, object]:
             out['max_duration'] = float(args.duration)
         if args.separate_processes:
             # 3 generators + the mux + this process's monitor (+ the recorder) must be
-            # connected before tick 0, or the summary misses the start.
-            out['min_imu_subscribers'] = 5 + (1 if args.record else 0)
+            # connected before tick 0, or the summary misses the start; a larger value
+            # from the params files (a longer hold before tick 0) is kept.
+            own = core_params.load_params(args.params, name)['min_imu_subscribers']
+            out['min_imu_subscribers'] = max(5 + (1 if args.record else 0), int(own))
         if args.gui:
             out['gui'] = True
         if args.realtime:
@@ -193,6 +195,9 @@ def _run_in_process(args, files: List[str]) -> int:
             cls = getattr(module, CLASSES[name])
             overrides = [Parameter(k, value=v) for k, v in _overrides(name, args).items()]
             nodes[name] = cls(context=ctx, cli_args=ros_args, parameter_overrides=overrides)
+        if 'mcap_recorder' in nodes:
+            # record this process's topics from their publishers, not through the middleware
+            nodes['mcap_recorder'].tap(nodes.values())
         monitor = _monitor(ctx, args)
         share_sim_clock(list(nodes.values()) + [monitor])
         executor = make_executor(ctx)
@@ -240,8 +245,23 @@ def _run_in_process(args, files: List[str]) -> int:
     if extra is not None:
         if 'mcap_recorder' in nodes:
             extra['bag_dropped'] = int(nodes['mcap_recorder'].dropped)
+            extra.update(_bag_ticks(args.record, extra.get('sim_ticks')))
         return _report(args, _summarise(args, _series(args, monitor), extra))
     return rc
+
+
+def _bag_ticks(path: str, sim_ticks) -> dict:
+    """Return how many of the twin's ticks the bag lacks (each tick is one /imu/data)."""
+    if sim_ticks is None:
+        return {}
+    from ..recording.reader import bag_info
+    from ..ros.qos import IMU
+    try:
+        got = bag_info(path).topics.get(IMU)
+    except (OSError, ValueError) as exc:
+        print(f'trampoline run: cannot read {path}: {exc}', file=sys.stderr)
+        return {}
+    return {'bag_missing_ticks': max(0, int(sim_ticks) - (got.count if got else 0))}
 
 
 def _series(args, monitor):
@@ -428,8 +448,10 @@ def _report(args, summary: dict) -> int:
         Path(args.summary_json).write_text(json.dumps(summary, indent=2, sort_keys=True))
         print(f'  summary: {args.summary_json}')
     if args.record:
-        dropped = summary.get('bag_dropped')
-        print(f'  bag: {args.record}' + (f' ({dropped} messages dropped)' if dropped else ''))
+        dropped, missing = summary.get('bag_dropped'), summary.get('bag_missing_ticks')
+        notes = ([f'{dropped} messages dropped'] if dropped else []) + (
+            [f'{missing} ticks missing'] if missing else [])
+        print(f'  bag: {args.record}' + (f' ({"; ".join(notes)})' if notes else ''))
     if args.plot:
         try:
             from ..analysis.bag_plots import plot_fig10
