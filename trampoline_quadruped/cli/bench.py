@@ -597,7 +597,8 @@ def _sim_run(name: str, seconds: float, tmp: Path, progress: Progress, extra=())
                            else None),
             'late_mux_ticks': s.get('late_ticks'), 'stance_s': s.get('stance_s'),
             'flight_s': s.get('flight_s'), 'two_leg_landings': s.get('two_leg_landings'),
-            'tipped': s.get('tipped'), 'wall_s': s.get('wall_s')}
+            'tipped': s.get('tipped'), 'wall_s': s.get('wall_s'),
+            'bag_missing_ticks': s.get('bag_missing_ticks')}
 
 
 def _twin(quick: bool, tmp: Path, progress: Progress) -> dict:
