@@ -377,12 +377,12 @@ class McapRecorder(Node):
         return int(received), None if sent is None else int(sent)
 
     def _on_message(self, topic: str, data: bytes, msg_info=None) -> None:
-        with self._lock:
-            self._record(topic, data, msg_info)
-
-    def _record(self, topic: str, data: bytes, msg_info) -> None:
         now, sent = self._times(msg_info)
-        self._write(topic, now, data, sent)
+        if self._tapped:                # publishers in other threads record here too
+            with self._lock:
+                self._write(topic, now, data, sent)
+        else:
+            self._write(topic, now, data, sent)
 
     def _write(self, topic: str, now: int, data: bytes, sent: Optional[int]) -> None:
         if not self._fresh_qos.get(topic, True):
