@@ -36,7 +36,8 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
             [str(EXE), 'run', '--mode', 'hardware', '--params', str(ROOT / 'config' /
              'hardware.yaml'), '--params', str(ports), '--params',
              str(ROOT / 'config' / 'hopping.yaml'), '--params', str(stand),
-             '--duration', '4', '--quiet', '--summary-json', str(summary)],
+             '--duration', '4', '--quiet', '--summary-json', str(summary),
+             '--record', str(tmp_path / 'hw.mcap')],
             cwd=ROOT, capture_output=True, text=True, timeout=120, env=dict(os.environ))
         assert r.returncode == 0, r.stdout + r.stderr
         s = json.loads(summary.read_text())
@@ -56,6 +57,20 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
         # On shutdown the driver turned the torque off.
         assert not any(bus.torque.values())
         assert np.isfinite(s['pitch_max_rad'])
+        # The bag has what the drivers' threads published, taken from their publishers in
+        # this process (the summary's samples are the IMU samples its monitor received).
+        from trampoline_quadruped.recording.reader import bag_info, decode_messages
+        info = bag_info(tmp_path / 'hw.mcap')
+        assert s['bag_dropped'] == 0 and not info.problems, info.problems
+        topics = ('/imu/data', '/joint_states', '/foot_contacts', '/foot_positions')
+        counts = {t: info.topics[t].count for t in topics}
+        assert counts['/imu/data'] >= s['samples'], (counts, s['samples'])
+        assert min(counts.values()) > 200, counts
+        tapped = [int(v.value) for _, _, _, m in decode_messages(tmp_path / 'hw.mcap',
+                                                                 ['/diagnostics'])
+                  for st in m.status if st.name.startswith('mcap_recorder')
+                  for v in st.values if v.key == 'tapped_topics']
+        assert tapped and min(tapped) >= 8, tapped
     finally:
         for dev in (imu, feet, bus):
             dev.close()
