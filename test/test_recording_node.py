@@ -419,6 +419,74 @@ def test_tap_under_sim_time_logs_at_the_clock_published_here(ctx, tmp_path):
     assert got['/clock'] == want and got['/imu/data'] == want
 
 
+def test_drain_under_sim_time_logs_each_message_at_the_clock_taken_before_it(ctx, tmp_path):
+    # a recorder process stopped behind the twin: its backlog keeps the twin's time line
+    from trampoline_quadruped.ros import cdr
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'simdrain.mcap')),
+        Parameter('use_sim_time', value=True),
+        Parameter('topics', value=['/imu/data', '/clock'])])
+    node = Node('sim_backlog', context=ctx)
+    ex = make_executor(ctx, 'single')
+    ex.add_node(rec)
+    ex.add_node(node)
+    try:
+        clock = node.create_publisher(Clock, '/clock', contract.RELIABLE)
+        imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        assert spin_until(ex, lambda: clock.get_subscription_count() >= 2 and
+                          imu.get_subscription_count() >= 1, 10.0)
+        for k in range(5):
+            clock.publish(cdr.encode_clock(3, k * 5_000_000))
+            imu.publish(make_msg('/imu/data', k))
+            time.sleep(0.002)                   # distinct receive times
+        time.sleep(0.2)
+        segments = rec.close()
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rec.destroy_node()
+    assert rec.drained == 10
+    got = {}
+    for topic, log_ns, _, m in reader.decode_messages(segments[0]):
+        got.setdefault(topic, []).append(log_ns)
+    want = [3_000_000_000 + k * 5_000_000 for k in range(5)]
+    assert got['/clock'] == want and got['/imu/data'] == want
+
+
+def test_tap_keeps_what_its_subscription_got_before_and_never_fails_a_publisher(ctx,
+                                                                                tmp_path):
+    rec = McapRecorder(context=ctx, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'before.mcap')),
+        Parameter('topics', value=['/imu/data'])])
+    node = Node('early_publisher', context=ctx)
+    try:
+        imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
+        end = time.monotonic() + 10.0
+        while imu.get_subscription_count() < 1 and time.monotonic() < end:
+            time.sleep(0.01)
+        for i in range(3):                      # queued in the recorder's subscription
+            imu.publish(make_msg('/imu/data', i))
+        time.sleep(0.2)
+        assert rec.tap([node]) == ['/imu/data']
+        for i in range(3, 6):
+            imu.publish(make_msg('/imu/data', i))
+        write = rec._write
+
+        def broken(*args):
+            raise OSError('disk on fire')
+        rec._write = broken
+        imu.publish(make_msg('/imu/data', 99))   # the publisher is not hurt
+        rec._write = write
+        level, message, values = rec._status()
+        assert values['tap_errors'] == 1 and 'disk on fire' in message
+        segments = rec.close()
+    finally:
+        node.destroy_node()
+        rec.destroy_node()
+    got = [index_of('/imu/data', m) for _, _, _, m in reader.decode_messages(segments[0])]
+    assert got == list(range(6))
+
+
 #: a DiagnosticArray topic of its own: the recorder's /diagnostics would mix in
 DIAG = '/far/diagnostics'
 

@@ -230,7 +230,10 @@ def _run_in_process(args, files: List[str]) -> int:
             since = steady_late.base_mono_ns
             extra['late_tick_mono_ns'] = [t for t in nodes['foot_mux'].late_mono_ns
                                           if since is None or t >= since]
-        for name in reversed(list(nodes)):
+        # The recorder last: what the drivers' threads publish until they stop is recorded.
+        order = [n for n in reversed(list(nodes)) if n != 'mcap_recorder'] + [
+            n for n in nodes if n == 'mcap_recorder']
+        for name in order:
             close = getattr(nodes[name], 'close', None)
             if close is not None:
                 try:

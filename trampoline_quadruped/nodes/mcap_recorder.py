@@ -99,6 +99,14 @@ class RawWithInfo:
         self._fn(self._topic, data, msg_info)
 
 
+def clock_ns(data: bytes) -> int:
+    """Return the time [ns] in a ``rosgraph_msgs/Clock``'s CDR bytes (0 if too short)."""
+    if len(data) < 12:
+        return 0
+    sec, nsec = struct.unpack_from('<iI' if data[1] & 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nsec
+
+
 def type_name_of(cls) -> str:
     """Return ``'pkg/msg/Type'`` of a generated message class."""
     return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
@@ -149,6 +157,11 @@ class McapRecorder(Node):
         self._tapped: Dict[str, List[str]] = {}
         self._foreign_warned: set = set()
         self._tap_clock_ns = 0              # the last /clock published here [ns] (tapped)
+        self._drain_clock_ns = 0            # the last /clock taken by drain() [ns]
+        self._tapped_pubs: Dict[str, int] = {}  # topic -> its publishers tapped here
+        #: recording failures inside a tapped publish (counted, never raised to the node)
+        self.tap_errors = 0
+        self.last_tap_error = ''
         # DDS callbacks (executor) and tapped publishers (any thread) record through one lock
         self._lock = threading.Lock()
         #: messages taken from the subscriptions' queues at the stop (:meth:`drain`)
@@ -162,7 +175,7 @@ class McapRecorder(Node):
         self._discover()
         from trampoline_quadruped.ros.tf_source import record_derived_tf
         self._derived_tf = record_derived_tf(self, self._writer, self._wanted, self._all,
-                                             self._depth, fed=True)
+                                             self._depth, fed=True, lock=self._lock)
         self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._discover)
         self.get_logger().info(
             f'recording {"all topics" if self._all else ", ".join(self._wanted)} to '
@@ -233,8 +246,9 @@ class McapRecorder(Node):
         # before the tapped /joint_states it turns into /tf)
         self._take_latched(latched)
         for topic, pubs in sorted(by_topic.items()):
+            hidden = any(part.startswith('_') for part in topic.split('/'))
             if (topic in self._tapped or topic in SHARED_TOPICS or topic in self._skipped
-                    or topic in latched or not (self._all or topic in self._wanted)):
+                    or topic in latched or not (self._wanted_topic(topic) and not hidden)):
                 continue
             type_name = type_name_of(pubs[0][1].msg_type)
             try:
@@ -245,6 +259,8 @@ class McapRecorder(Node):
                 continue
             old = self._subs.pop(topic, None)
             if old is not None:
+                for data, info in self._take(old):  # received before the tap: first
+                    self._on_message(topic, data, info)
                 self.destroy_subscription(old)
             self._writer.add_topic(TopicInfo(
                 topic, type_name, definition,
@@ -253,7 +269,11 @@ class McapRecorder(Node):
             for _, pub in pubs:
                 self._wrap(pub, topic)
             self._tapped[topic] = sorted({n.get_name() for n, _ in pubs})
+            self._tapped_pubs[topic] = len(pubs)
         return self.tapped_topics
+
+    def _wanted_topic(self, topic: str) -> bool:
+        return self._all or topic in self._wanted
 
     def _take_latched(self, topics, timeout_s: float = LATCHED_WAIT_S) -> None:
         """Run the first queued message of each subscription of this node on ``topics``."""
@@ -277,26 +297,30 @@ class McapRecorder(Node):
         publish, record = pub.publish, self._record_local
 
         def tapped_publish(msg) -> None:
+            if not isinstance(msg, bytes):
+                msg = serialize_message(msg)    # once: the middleware takes the bytes too
             publish(msg)
-            record(topic, msg)
+            try:
+                record(topic, msg)
+            except Exception as exc:  # noqa: BLE001 - the recorder never fails a publisher
+                self.tap_errors += 1
+                self.last_tap_error = f'{topic}: {type(exc).__name__}: {exc}'
 
         pub.publish = tapped_publish
 
-    def _record_local(self, topic: str, msg) -> None:
-        if self._closed:
-            return
-        data = msg if isinstance(msg, (bytes, bytearray)) else serialize_message(msg)
-        sent = time.time_ns()
+    def _record_local(self, topic: str, data: bytes) -> None:
         with self._lock:
+            if self._closed:
+                return
+            sent = time.time_ns()
             if not self._sim_time:
                 log = sent
             else:
                 # The node clock, or the /clock this process has just published when the
                 # clock's own callback has not run yet: a subscriber records the twin's
                 # sensors of tick k at tick k's time, after that tick's /clock.
-                if topic == CLOCK and len(data) >= 12:
-                    sec, nsec = struct.unpack_from('<iI' if data[1] else '>iI', data, 4)
-                    self._tap_clock_ns = sec * 1_000_000_000 + nsec
+                if topic == CLOCK:
+                    self._tap_clock_ns = max(self._tap_clock_ns, clock_ns(data))
                 # a /clock published here is never behind the node clock (2-3 us a call)
                 log = (self._tap_clock_ns if CLOCK in self._tapped
                        else self._rx_clock.now().nanoseconds)
@@ -429,7 +453,8 @@ class McapRecorder(Node):
 
     def _warn_foreign(self, topic: str) -> None:
         """Warn once when a tapped topic also has a publisher this tap does not see."""
-        if topic in self._foreign_warned:
+        if topic in self._foreign_warned or \
+                self.count_publishers(topic) <= self._tapped_pubs.get(topic, 0):
             return
         here = set(self._tapped[topic])
         others = sorted({p.node_name for p in self._pub_infos(topic)} - here)
@@ -451,9 +476,12 @@ class McapRecorder(Node):
                   'topics': len(self._subs) + len(self._tapped),
                   'tapped_topics': len(self._tapped),
                   'tapped_topics_published_elsewhere': len(self._foreign_warned),
+                  'tap_errors': self.tap_errors,
                   'skipped_topics': len(self._skipped)}
         if w.error:
             return ERROR, w.error, values
+        if self.tap_errors:
+            return WARN, f'{self.tap_errors} messages not recorded: {self.last_tap_error}', values
         if w.dropped:
             return WARN, f'{w.dropped} messages dropped', values
         return OK, f'recording {len(self._subs) + len(self._tapped)} topics', values
@@ -463,27 +491,22 @@ class McapRecorder(Node):
         Record what the middleware has received and the executor not yet delivered.
 
         When the recorder stops, its subscriptions' queues can still hold messages: a
-        recorder in its own process lags its publishers by a few callbacks. Each queue is
-        taken until empty, again until a round of ``quiet_s`` brings nothing (messages
+        recorder in its own process lags its publishers by a few callbacks. Every queue is
+        taken, the messages recorded in the order they were received (under
+        ``use_sim_time`` each at the latest ``/clock`` taken before it, as the node clock
+        would have moved), again until a round of ``quiet_s`` brings nothing (messages
         still on their way through loopback), for at most ``limit_s``. Returns how many.
         """
         taken, quiet = 0, False
         end = time.monotonic() + limit_s
         while time.monotonic() < end:
-            got = 0
-            for topic, sub in list(self._subs.items()):
-                for _ in range(self._depth):
-                    try:
-                        with sub.handle:
-                            one = sub.handle.take_message(sub.msg_type, sub.raw)
-                    except Exception:  # noqa: BLE001 - a handle already destroyed: stop here
-                        break
-                    if one is None:
-                        break
-                    self._on_message(topic, one[0], one[1])
-                    got += 1
-            taken += got
+            got = [(topic, data, info) for topic, sub in list(self._subs.items())
+                   for data, info in self._take(sub)]
             if got:
+                got.sort(key=lambda m: (m[2] or {}).get('received_timestamp') or 0)
+                for topic, data, info in got:
+                    self._record_drained(topic, data, info)
+                taken += len(got)
                 quiet = False
                 continue
             if quiet:
@@ -493,11 +516,34 @@ class McapRecorder(Node):
         self.drained += taken
         return taken
 
+    def _take(self, sub):
+        """Yield ``(data, info)`` of every message queued in ``sub`` (at most its depth)."""
+        for _ in range(self._depth):
+            try:
+                with sub.handle:
+                    one = sub.handle.take_message(sub.msg_type, sub.raw)
+            except Exception:  # noqa: BLE001 - a handle already destroyed: nothing to take
+                return
+            if one is None:
+                return
+            yield one
+
+    def _record_drained(self, topic: str, data: bytes, info) -> None:
+        if not self._sim_time:
+            self._on_message(topic, data, info)
+            return
+        if topic == CLOCK:
+            self._drain_clock_ns = max(self._drain_clock_ns, clock_ns(data))
+        now, sent = self._times(info)
+        with self._lock:
+            self._write(topic, max(now, self._drain_clock_ns), data, sent)
+
     def close(self) -> List:
         """Stop subscribing, drain the queue, finish the open segment; the segment paths."""
-        if self._closed:
-            return self.segments
-        self._closed = True
+        with self._lock:                # a tapped publish in another thread sees it
+            if self._closed:
+                return self.segments
+            self._closed = True
         self.drain()
         for sub in list(self._subs.values()):
             try:

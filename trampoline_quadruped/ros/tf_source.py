@@ -64,8 +64,9 @@ class TfSource:
 
     def __init__(self, node: Node, sink: Sink, urdf: Optional[str] = None,
                  extra_static: Iterable = (), rate_divider: int = 1, odom: bool = True,
-                 depth: int = 100, subscribe: Iterable[str] = INPUTS):
+                 depth: int = 100, subscribe: Iterable[str] = INPUTS, lock=None):
         self._node = node
+        self._lock = lock
         self._sink = sink
         self._extra = list(extra_static)
         self._divider = max(1, int(rate_divider))
@@ -84,16 +85,30 @@ class TfSource:
         if urdf is not None:
             self.builder = TfBuilder(urdf, self._extra)
         elif qos.ROBOT_DESCRIPTION in subscribe:
-            node.create_subscription(String, qos.ROBOT_DESCRIPTION, self._on_description,
-                                     qos.LATCHED, raw=True)
+            node.create_subscription(String, qos.ROBOT_DESCRIPTION,
+                                     self._guarded(self._on_description), qos.LATCHED,
+                                     raw=True)
         if qos.JOINT_STATES in subscribe:
             node.create_subscription(self._raw_type('sensor_msgs.msg', 'JointState'),
-                                     qos.JOINT_STATES, self._on_joints, inputs, raw=True)
+                                     qos.JOINT_STATES, self._guarded(self._on_joints), inputs,
+                                     raw=True)
         if odom and qos.SIM_ODOM in subscribe:
             node.create_subscription(self._raw_type('nav_msgs.msg', 'Odometry'),
-                                     qos.SIM_ODOM, self._on_odom, inputs, raw=True)
+                                     qos.SIM_ODOM, self._guarded(self._on_odom), inputs,
+                                     raw=True)
         self._feeds = {qos.ROBOT_DESCRIPTION: self._on_description,
                        qos.JOINT_STATES: self._on_joints, qos.SIM_ODOM: self._on_odom}
+
+    def _guarded(self, handler):
+        """Return ``handler`` run under :attr:`_lock` (its owner feeds it from other threads)."""
+        lock = self._lock
+        if lock is None:
+            return handler
+
+        def locked(data) -> None:
+            with lock:
+                handler(data)
+        return locked
 
     @staticmethod
     def _raw_type(module: str, name: str):
@@ -169,7 +184,8 @@ def tf_definition() -> str:
 
 
 def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = False,
-                      depth: int = 1000, fed: bool = False) -> Optional[TfSource]:
+                      depth: int = 1000, fed: bool = False,
+                      lock=None) -> Optional[TfSource]:
     """
     Record ``/tf`` and ``/tf_static`` where no node can publish them (no tf2_msgs).
 
@@ -186,6 +202,8 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
     :param fed: the recorder hands every message it receives to :meth:`TfSource.feed`, so
         of ``/joint_states`` and ``/sim/odom`` only those it does not record are subscribed
         here (``/robot_description`` always is, transient local).
+    :param lock: held around the source's own subscription callbacks (the recorder's, which
+        it holds when it feeds the source, from publishers' threads too).
     :returns: the source (the same one on a second call for the same node), or None.
     """
     existing = getattr(node, '_trampoline_derived_tf', None)
@@ -209,6 +227,7 @@ def record_derived_tf(node: Node, writer, topics: List[str], all_topics: bool = 
     # recorder hears it only when it is sent again, and has no transforms until then.
     own = INPUTS if not fed else [qos.ROBOT_DESCRIPTION] + (
         [] if all_topics else [t for t in INPUTS[1:] if t not in topics])
-    source = TfSource(node, sink, extra_static=[IMU_STATIC], depth=depth, subscribe=own)
+    source = TfSource(node, sink, extra_static=[IMU_STATIC], depth=depth, subscribe=own,
+                      lock=lock)
     node._trampoline_derived_tf = source
     return source
