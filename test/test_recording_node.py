@@ -305,16 +305,23 @@ def test_bad_parameters_are_refused(ctx, tmp_path):
             Parameter('output', value=str(tmp_path / 'y.mcap')), Parameter('topics', value=[''])])
 
 
-def test_close_records_what_is_queued_but_not_yet_delivered(ctx, tmp_path):
-    # A recorder in its own process lags its publishers by a few callbacks when it is
-    # stopped: what the middleware holds for it goes into the bag, in order, not lost.
-    out = tmp_path / 'queued.mcap'
+def _recorder_beside(ctx, out, topics, name, extra=()):
+    """Return a recorder of ``topics`` into ``out``, a publisher node ``name``, an executor."""
     rec = McapRecorder(context=ctx, parameter_overrides=[
-        Parameter('output', value=str(out)), Parameter('topics', value=['/imu/data'])])
-    node = Node('queued_publisher', context=ctx)
+        Parameter('output', value=str(out)), Parameter('topics', value=list(topics)),
+        *extra])
+    node = Node(name, context=ctx)
     ex = make_executor(ctx, 'single')
     ex.add_node(rec)
     ex.add_node(node)
+    return rec, node, ex
+
+
+def test_close_records_what_is_queued_but_not_yet_delivered(ctx, tmp_path):
+    # A recorder in its own process lags its publishers by a few callbacks when it is
+    # stopped: what the middleware holds for it goes into the bag, in order, not lost.
+    rec, node, ex = _recorder_beside(ctx, tmp_path / 'queued.mcap', ['/imu/data'],
+                                     'queued_publisher')
     try:
         pub = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
         assert spin_until(ex, lambda: pub.get_subscription_count() >= 1, 10.0)
@@ -422,14 +429,8 @@ def test_tap_under_sim_time_logs_at_the_clock_published_here(ctx, tmp_path):
 def test_drain_under_sim_time_logs_each_message_at_the_clock_taken_before_it(ctx, tmp_path):
     # a recorder process stopped behind the twin: its backlog keeps the twin's time line
     from trampoline_quadruped.ros import cdr
-    rec = McapRecorder(context=ctx, parameter_overrides=[
-        Parameter('output', value=str(tmp_path / 'simdrain.mcap')),
-        Parameter('use_sim_time', value=True),
-        Parameter('topics', value=['/imu/data', '/clock'])])
-    node = Node('sim_backlog', context=ctx)
-    ex = make_executor(ctx, 'single')
-    ex.add_node(rec)
-    ex.add_node(node)
+    rec, node, ex = _recorder_beside(ctx, tmp_path / 'simdrain.mcap', ['/imu/data', '/clock'],
+                                     'sim_backlog', [Parameter('use_sim_time', value=True)])
     try:
         clock = node.create_publisher(Clock, '/clock', contract.RELIABLE)
         imu = node.create_publisher(Imu, '/imu/data', contract.SENSOR)
