@@ -478,6 +478,8 @@ def test_tap_keeps_what_its_subscription_got_before_and_never_fails_a_publisher(
         rec._write = broken
         imu.publish(make_msg('/imu/data', 99))   # the publisher is not hurt
         rec._write = write
+        with pytest.raises(TypeError):            # a wrong type is refused, as untapped
+            imu.publish(make_msg('/foot_positions', 100))
         level, message, values = rec._status()
         assert values['tap_errors'] == 1 and 'disk on fire' in message
         segments = rec.close()

@@ -227,8 +227,9 @@ class McapRecorder(Node):
         Each publisher of a topic this recorder records gets a ``publish`` that also queues
         the message's CDR bytes here (serialized once where the node publishes a message
         object), and the recorder drops its own subscription to that topic: no middleware
-        delivery, no callback on the executor. Log and publish times are the publish's (the
-        node clock under ``use_sim_time``, as for received messages). Not tapped, so still
+        delivery, no callback on the executor. The publish time is the publish's; the log
+        time too, or under ``use_sim_time`` the ``/clock`` last published in this process
+        (the node clock where none is), as a subscriber here would log it. Not tapped, so still
         recorded through the middleware: :data:`SHARED_TOPICS` (also published by other
         processes) and transient-local topics (published before the tap, sent again to
         each late subscriber). A publisher of a tapped topic in another process is not
@@ -294,12 +295,12 @@ class McapRecorder(Node):
                 time.sleep(0.005)
 
     def _wrap(self, pub, topic: str) -> None:
-        publish, record = pub.publish, self._record_local
+        publish, record, msg_type = pub.publish, self._record_local, pub.msg_type
 
         def tapped_publish(msg) -> None:
-            if not isinstance(msg, bytes):
+            if isinstance(msg, msg_type):
                 msg = serialize_message(msg)    # once: the middleware takes the bytes too
-            publish(msg)
+            publish(msg)        # anything but the type or bytes: rclpy's TypeError, as before
             try:
                 record(topic, msg)
             except Exception as exc:  # noqa: BLE001 - the recorder never fails a publisher
