@@ -59,7 +59,6 @@ import time
 from typing import Dict, Optional
 
 from geometry_msgs.msg import PolygonStamped
-from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import Trigger
@@ -71,7 +70,7 @@ from ..ros.conversions import imu_tick, RawDecoders
 from ..ros.params import ParamBinding
 from ..ros.qos import (BALANCE_OFFSETS, FOOT_CONTACTS, FOOT_POSITIONS, GAIT_FEET, IMU,
                        MOTION_OFFSETS, RELIABLE, SENSOR)
-from ..ros.spin import run_node
+from ..ros.spin import run_node, take_queued
 from ..ros.tick_node import robot_from_values
 
 TOPICS = {'gait': GAIT_FEET, 'balance': BALANCE_OFFSETS, 'motion': MOTION_OFFSETS}
@@ -282,15 +281,7 @@ class FootMux(Node):
         self.counters['stale_rechecks'] += 1
         got = []
         for order, sub in enumerate(self._inputs):
-            for _ in range(QUEUED_MAX):
-                try:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, sub.raw)
-                except InvalidHandle:
-                    break
-                if taken is None:
-                    break
-                msg, info = taken
+            for msg, info in take_queued(sub, QUEUED_MAX):
                 try:
                     stamp = header_stamp_ns(msg)
                 except ValueError:

@@ -32,7 +32,7 @@ from trampoline_quadruped.recording.writer import BagWriter, TopicInfo
 from trampoline_quadruped.ros import qos as contract
 from trampoline_quadruped.ros.diagnostics import Diagnostics, ERROR, OK, WARN
 from trampoline_quadruped.ros.params import ParamBinding
-from trampoline_quadruped.ros.spin import run_node
+from trampoline_quadruped.ros.spin import run_node, take_queued
 
 NAME = 'mcap_recorder'
 DISCOVERY_PERIOD_S = 0.5
@@ -107,6 +107,11 @@ def clock_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nsec
 
 
+def hidden(topic: str) -> bool:
+    """Return True for a hidden topic (a name part starting with ``_``)."""
+    return any(part.startswith('_') for part in topic.split('/'))
+
+
 def type_name_of(cls) -> str:
     """Return ``'pkg/msg/Type'`` of a generated message class."""
     return f'{cls.__module__.split(".")[0]}/msg/{cls.__name__}'
@@ -152,13 +157,13 @@ class McapRecorder(Node):
         self._fresh_qos: Dict[str, bool] = {}
         self._skipped: Dict[str, str] = {}
         self._closed = False
-        #: topics recorded from this process's publishers (:meth:`tap`): topic -> the
-        #: nodes that publish it here
+        #: topics recorded from this process's publishers (:meth:`tap`): topic -> the node
+        #: of each publisher tapped
         self._tapped: Dict[str, List[str]] = {}
         self._foreign_warned: set = set()
-        self._tap_clock_ns = 0              # the last /clock published here [ns] (tapped)
-        self._drain_clock_ns = 0            # the last /clock taken by drain() [ns]
-        self._tapped_pubs: Dict[str, int] = {}  # topic -> its publishers tapped here
+        #: the latest /clock [ns] recorded without the node clock's own callback (tapped
+        #: here, or taken by drain()); see _sim_log_ns
+        self._clock_seen_ns = 0
         #: recording failures inside a tapped publish (counted, never raised to the node)
         self.tap_errors = 0
         self.last_tap_error = ''
@@ -247,9 +252,9 @@ class McapRecorder(Node):
         # before the tapped /joint_states it turns into /tf)
         self._take_latched(latched)
         for topic, pubs in sorted(by_topic.items()):
-            hidden = any(part.startswith('_') for part in topic.split('/'))
             if (topic in self._tapped or topic in SHARED_TOPICS or topic in self._skipped
-                    or topic in latched or not (self._wanted_topic(topic) and not hidden)):
+                    or topic in latched or hidden(topic)
+                    or not (self._all or topic in self._wanted)):
                 continue
             type_name = type_name_of(pubs[0][1].msg_type)
             try:
@@ -260,7 +265,7 @@ class McapRecorder(Node):
                 continue
             old = self._subs.pop(topic, None)
             if old is not None:
-                for data, info in self._take(old):  # received before the tap: first
+                for data, info in take_queued(old, self._depth):  # before the tap: first
                     self._on_message(topic, data, info)
                 self.destroy_subscription(old)
             self._writer.add_topic(TopicInfo(
@@ -269,12 +274,8 @@ class McapRecorder(Node):
             self._fresh_qos[topic] = True
             for _, pub in pubs:
                 self._wrap(pub, topic)
-            self._tapped[topic] = sorted({n.get_name() for n, _ in pubs})
-            self._tapped_pubs[topic] = len(pubs)
+            self._tapped[topic] = [n.get_name() for n, _ in pubs]
         return self.tapped_topics
-
-    def _wanted_topic(self, topic: str) -> bool:
-        return self._all or topic in self._wanted
 
     def _take_latched(self, topics, timeout_s: float = LATCHED_WAIT_S) -> None:
         """Run the first queued message of each subscription of this node on ``topics``."""
@@ -282,8 +283,7 @@ class McapRecorder(Node):
         end = time.monotonic() + timeout_s
         while pending and time.monotonic() < end:
             for sub in list(pending):
-                with sub.handle:
-                    one = sub.handle.take_message(sub.msg_type, sub.raw)
+                one = next(take_queued(sub, 1), None)
                 if one is None:
                     continue
                 pending.remove(sub)
@@ -314,18 +314,23 @@ class McapRecorder(Node):
             if self._closed:
                 return
             sent = time.time_ns()
-            if not self._sim_time:
-                log = sent
-            else:
-                # The node clock, or the /clock this process has just published when the
-                # clock's own callback has not run yet: a subscriber records the twin's
-                # sensors of tick k at tick k's time, after that tick's /clock.
-                if topic == CLOCK:
-                    self._tap_clock_ns = max(self._tap_clock_ns, clock_ns(data))
-                # a /clock published here is never behind the node clock (2-3 us a call)
-                log = (self._tap_clock_ns if CLOCK in self._tapped
-                       else self._rx_clock.now().nanoseconds)
-            self._write(topic, log, data, sent)
+            self._write(topic, self._sim_log_ns(topic, data) if self._sim_time else sent,
+                        data, sent)
+
+    def _sim_log_ns(self, topic: str, data: bytes) -> int:
+        """
+        Return the sim-time log time of a message the node clock's /clock has not caught up with.
+
+        A tapped message, or one taken by :meth:`drain`: the node clock, or the latest
+        /clock recorded that way when it is ahead (a subscriber records the twin's sensors
+        of tick k at tick k's time, after that tick's /clock). With /clock published in
+        this process that is always the one (no node clock read: 2-3 us a call).
+        """
+        if topic == CLOCK:
+            self._clock_seen_ns = max(self._clock_seen_ns, clock_ns(data))
+        if CLOCK in self._tapped:
+            return self._clock_seen_ns
+        return max(self._rx_clock.now().nanoseconds, self._clock_seen_ns)
 
     # -- subscriptions --------------------------------------------------------------------
     def _pub_infos(self, topic: str):
@@ -446,7 +451,7 @@ class McapRecorder(Node):
             if topic in self._skipped:
                 continue
             if self._all:
-                if any(part.startswith('_') for part in topic.split('/')):
+                if hidden(topic):
                     continue  # hidden topics, as ros2 bag record -a
             elif topic not in self._wanted:
                 continue
@@ -455,7 +460,7 @@ class McapRecorder(Node):
     def _warn_foreign(self, topic: str) -> None:
         """Warn once when a tapped topic also has a publisher this tap does not see."""
         if topic in self._foreign_warned or \
-                self.count_publishers(topic) <= self._tapped_pubs.get(topic, 0):
+                self.count_publishers(topic) <= len(self._tapped[topic]):
             return
         here = set(self._tapped[topic])
         others = sorted({p.node_name for p in self._pub_infos(topic)} - here)
@@ -502,7 +507,7 @@ class McapRecorder(Node):
         end = time.monotonic() + limit_s
         while time.monotonic() < end:
             got = [(topic, data, info) for topic, sub in list(self._subs.items())
-                   for data, info in self._take(sub)]
+                   for data, info in take_queued(sub, self._depth)]
             if got:
                 got.sort(key=lambda m: (m[2] or {}).get('received_timestamp') or 0)
                 for topic, data, info in got:
@@ -517,27 +522,11 @@ class McapRecorder(Node):
         self.drained += taken
         return taken
 
-    def _take(self, sub):
-        """Yield ``(data, info)`` of every message queued in ``sub`` (at most its depth)."""
-        for _ in range(self._depth):
-            try:
-                with sub.handle:
-                    one = sub.handle.take_message(sub.msg_type, sub.raw)
-            except Exception:  # noqa: BLE001 - a handle already destroyed: nothing to take
-                return
-            if one is None:
-                return
-            yield one
-
     def _record_drained(self, topic: str, data: bytes, info) -> None:
-        if not self._sim_time:
-            self._on_message(topic, data, info)
-            return
-        if topic == CLOCK:
-            self._drain_clock_ns = max(self._drain_clock_ns, clock_ns(data))
         now, sent = self._times(info)
         with self._lock:
-            self._write(topic, max(now, self._drain_clock_ns), data, sent)
+            self._write(topic, self._sim_log_ns(topic, data) if self._sim_time else now,
+                        data, sent)
 
     def close(self) -> List:
         """Stop subscribing, drain the queue, finish the open segment; the segment paths."""

@@ -17,7 +17,7 @@ from typing import Callable, Iterable, Optional
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
@@ -104,6 +104,25 @@ def spin_nodes(nodes: Iterable, context=None, stop: Optional[threading.Event] = 
         for node in nodes:
             executor.remove_node(node)
         executor.shutdown()
+
+
+def take_queued(sub, limit: int):
+    """
+    Yield ``(msg, info)`` for each message queued on subscription ``sub``, at most ``limit``.
+
+    What the middleware has received and the executor not yet delivered; the executor
+    later finds the queue empty and runs nothing twice. Stops at a destroyed handle or a
+    shut-down context (nothing left to take).
+    """
+    for _ in range(limit):
+        try:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, sub.raw)
+        except (InvalidHandle, RuntimeError):
+            return
+        if taken is None:
+            return
+        yield taken
 
 
 def freeze_startup_objects() -> None:
