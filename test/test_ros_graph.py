@@ -1,5 +1,6 @@
 """The controller node graph with real rclpy: same numbers as core, stamps, params, safety."""
 import math
+import time
 
 from geometry_msgs.msg import Twist
 import numpy as np
@@ -325,8 +326,11 @@ def test_every_node_publishes_diagnostics_and_mux_reports_error_when_latched(ros
     try:
         names = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
         k = 0
-        # Diagnostics run on the steady clock (1 Hz wall); sim time keeps inputs fresh.
-        while not all(any(n.startswith(x) for n in seen) for x in names) and k < 2000:
+        # Diagnostics run on the steady clock (1 Hz wall); sim time keeps inputs fresh. The
+        # bound is wall time, not ticks: a fast machine runs 2000 ticks in under a second.
+        deadline = time.monotonic() + 10.0
+        while (not all(any(n.startswith(x) for n in seen) for x in names)
+               and time.monotonic() < deadline):
             _tick(g, drv, nodes, k)
             k += 1
         assert all(any(n.startswith(x) for n in seen) for x in names), list(seen)

@@ -52,6 +52,15 @@ def test_sim_run_in_one_process_records_and_summarises(tmp_path):
               for st in m.status if st.name.startswith('mcap_recorder')
               for v in st.values if v.key == 'tapped_topics']
     assert tapped and min(tapped) >= 10, tapped
+    # every node's status at the end of the run is in the bag (publish_final): the last
+    # foot_mux status counts every tick, not those of a second before (the 1 Hz timer's)
+    last = {}
+    for _, _, _, m in decode_messages(bag, ['/diagnostics']):
+        for st in m.status:
+            last[st.name.split(':')[0]] = {v.key: v.value for v in st.values}
+    assert {'gait_generator', 'balance_generator', 'motion_generator', 'foot_mux',
+            'sim_bridge', 'mcap_recorder'} <= set(last), sorted(last)
+    assert int(last['foot_mux']['published']) >= s['samples'] - 5, (last['foot_mux'], s)
 
 
 def test_sim_run_records_into_a_new_bag_directory_and_reads_that_bag(tmp_path):
@@ -85,6 +94,9 @@ def test_sim_run_separate_processes_exchange_messages(tmp_path):
     assert s['missed_ticks'] < 0.2 * s['samples']
     # the mux's own counters, from its /diagnostics in another process
     assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int), s
+    # the bridge's last status, sent as it stopped, counts every tick this process saw
+    # (its 1 Hz status of up to a second before lacked 200 to 700 of them)
+    assert s['sim_ticks'] >= s['samples'] - 3, (s['sim_ticks'], s['samples'])
 
 
 def test_ctrl_c_stops_everything_and_finishes_the_bag(tmp_path):

@@ -177,6 +177,7 @@ def _run_in_process(args, files: List[str]) -> int:
     from rclpy.exceptions import ParameterException
     from rclpy.parameter import Parameter
 
+    from ..ros.diagnostics import publish_final
     from ..ros.spin import freeze_startup_objects, make_executor, share_sim_clock, Spinner
 
     ros_args = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
@@ -230,7 +231,9 @@ def _run_in_process(args, files: List[str]) -> int:
             since = steady_late.base_mono_ns
             extra['late_tick_mono_ns'] = [t for t in nodes['foot_mux'].late_mono_ns
                                           if since is None or t >= since]
-        # The recorder last: what the drivers' threads publish until they stop is recorded.
+        # Every node's last status, then the recorder last: what the drivers' threads
+        # publish until they stop is recorded, and these statuses with it.
+        publish_final(nodes.values())
         order = [n for n in reversed(list(nodes)) if n != 'mcap_recorder'] + [
             n for n in nodes if n == 'mcap_recorder']
         for name in order:
@@ -536,9 +539,14 @@ def _run_processes(args, files: List[str]) -> int:
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-        _stop_children(procs)
-        extra = {'wall_s': time.monotonic() - t_wall0}
-        for node, key, name in (('sim_bridge', 'missed_ticks', 'missed_ticks'),
+        wall_s = time.monotonic() - t_wall0
+        # The children publish their last status as they stop (run_node): spin meanwhile,
+        # so the summary has their counters at the end, not those of up to a second before.
+        monitor.sampling = False
+        _stop_children(procs, spin=lambda: executor.spin_once(timeout_sec=0.02))
+        extra = {'wall_s': wall_s}
+        for node, key, name in (('sim_bridge', 'ticks', 'sim_ticks'),
+                                ('sim_bridge', 'missed_ticks', 'missed_ticks'),
                                 ('sim_bridge', 'late_steps', 'late_steps'),
                                 ('sim_bridge', 'rtf', 'rtf'),
                                 ('foot_mux', 'assembler_late_ticks', 'late_ticks'),
@@ -598,8 +606,14 @@ def _ros_arg(v) -> str:
     return str(v)
 
 
-def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0) -> None:
-    """SIGINT every child, wait, then SIGTERM / SIGKILL the ones that hang."""
+def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0,
+                   spin=None) -> None:
+    """
+    SIGINT every child, wait, then SIGTERM / SIGKILL the ones that hang.
+
+    ``spin``: called while the children stop after SIGINT (this process's executor), so
+    what they publish as they stop is received here.
+    """
     for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0),
                       (signal.SIGKILL, 3.0)):
         alive = [p for p in procs.values() if p.poll() is None]
@@ -611,6 +625,12 @@ def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0) 
             except ProcessLookupError:
                 pass
         end = time.monotonic() + wait
+        while spin is not None and sig == signal.SIGINT and time.monotonic() < end and \
+                any(p.poll() is None for p in alive):
+            try:
+                spin()
+            except Exception:  # noqa: BLE001 - stopping; the summary does without
+                spin = None
         for p in alive:
             try:
                 p.wait(timeout=max(0.0, end - time.monotonic()))

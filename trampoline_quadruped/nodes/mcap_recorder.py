@@ -173,7 +173,7 @@ class McapRecorder(Node):
         self.drained = 0
         self._rx_clock = self.get_clock()
         self._sim_time = bool(self.get_parameter('use_sim_time').value)
-        self._diag = Diagnostics(self, 'recording', self._status)
+        self.diagnostics = Diagnostics(self, 'recording', self._status)
         for topic in self._wanted:
             if topic in contract.CONTRACT:
                 self._subscribe(topic, contract.CONTRACT[topic][0])

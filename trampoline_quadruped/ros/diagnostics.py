@@ -4,9 +4,10 @@
 Each node owns one :class:`Diagnostics`; it calls a status function once a second (on the
 steady clock, so a stopped ``/clock`` still gets reported) and publishes one
 ``DiagnosticStatus`` named ``<node name>: <task>`` with OK / WARN / ERROR, a message and
-key/value counters.
+key/value counters. :func:`publish_final` sends one more at the end of a run, so a bag
+or a summary has every node's last counters even when the run was shorter than a second.
 """
-from typing import Callable, Dict, Tuple
+from typing import Callable, Dict, Iterable, Tuple
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
@@ -53,6 +54,28 @@ class Diagnostics:
             values=[KeyValue(key=str(k), value=_fmt(v)) for k, v in values.items()])
         msg.status = [status]
         self._pub.publish(msg)
+
+
+def publish_final(nodes: Iterable[Node]) -> int:
+    """
+    Publish each node's status once more now (the end of a run); the number published.
+
+    A run shorter than the 1 s period (a lockstep twin runs 3 s of sim time in half a
+    second on a fast machine) otherwise leaves no status at all in the bag. Nodes without
+    a :class:`Diagnostics` (``node.diagnostics``) are skipped; a failure (a context
+    already shut down) is not an error at the end of a run.
+    """
+    n = 0
+    for node in nodes:
+        d = getattr(node, 'diagnostics', None)
+        if not isinstance(d, Diagnostics):
+            continue
+        try:
+            d.publish()
+            n += 1
+        except Exception:  # noqa: BLE001 - the end of a run; nothing left to report to
+            pass
+    return n
 
 
 def _fmt(v) -> str:

@@ -31,6 +31,8 @@ class RunMonitor(Node):
         self.contacts: Dict[int, np.ndarray] = {}
         self.latest_contacts = np.zeros(4, dtype=bool)
         self.diag: Dict[str, Dict[str, str]] = {}
+        #: False once the run's time is over: diagnostics still come in, samples no more
+        self.sampling = True
         self._wall0 = time.monotonic()
         self._rate_mark = (time.monotonic(), 0)
         # Best effort like the publishers, but deep: the observer must not drop samples when
@@ -41,6 +43,8 @@ class RunMonitor(Node):
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diag, RELIABLE)
 
     def _on_imu(self, buf: bytes) -> None:
+        if not self.sampling:
+            return
         try:
             t = imu_tick(buf)            # decoded once for the nodes of this process
         except ValueError:
@@ -48,6 +52,8 @@ class RunMonitor(Node):
         self.imu.append((t.stamp_ns, *t.quat))
 
     def _on_contacts(self, buf: bytes) -> None:
+        if not self.sampling:
+            return
         try:
             stamp_ns, c = contacts_tick(buf)
         except ValueError:

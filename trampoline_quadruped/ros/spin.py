@@ -22,6 +22,8 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
+from . import diagnostics
+
 try:
     from rclpy.experimental import EventsExecutor
 except ImportError:  # pragma: no cover - older rclpy without the C++ events executor
@@ -182,6 +184,8 @@ def run_node(factory: Callable, args=None) -> int:
         return 2
     finally:
         if node is not None:
+            if rclpy.ok():
+                diagnostics.publish_final([node])   # its last counters, for a recorder
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
