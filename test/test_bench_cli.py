@@ -75,6 +75,28 @@ def test_baseline_latency_is_measured(tmp_path):
     assert 0.0 < out['p50_ms'] <= out['p99_ms'] <= out['max_ms']
 
 
+def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
+    # the real recorder process at one low rate: every loss is put on its topic, and the
+    # recorder's own dropped count (its last log line) tells its writer from the middleware
+    monkeypatch.setattr(bench, 'RECORDER_RATES_HZ', (50.0,))
+    out = bench._recorder(1.0, tmp_path, bench.Progress(1))
+    (row,) = out['runs']
+    assert row['published'] == 50 * row['topics'] and row['topics'] >= 10
+    assert row['lost'] == sum(row['lost_by_topic'].values()), row
+    assert row['recorder_dropped'] == 0, (tmp_path / 'rec-50.log').read_text()
+    assert bench._recorder_dropped(tmp_path / 'no.log') is None
+
+
+def test_the_machine_names_its_cpu_generation():
+    # two VMs both called "AMD EPYC" differed 2x in speed: the family and model tell them
+    m = bench._machine()
+    assert m['cores'] >= 1 and m['cpu_model']
+    info = open('/proc/cpuinfo').read() if os.path.exists('/proc/cpuinfo') else ''
+    if 'cpu family' in info:
+        assert m['cpu_family'].isdigit() and 'family' in bench._cpu_name(m), m
+    assert bench._cpu_name({'cpu_model': 'Some CPU', 'cores': 2}) == 'Some CPU'
+
+
 def test_the_bare_lockstep_loop_runs_one_answer_per_tick():
     from trampoline_quadruped.cli.bench_nodes import lockstep_bare
     out = lockstep_bare(0.5)

@@ -713,18 +713,33 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             _stop([rec], timeout_s=20.0)
         info = bag_info(bag)
         topics = info.topics
-        recorded = sum(topics[t].count for t in names if t in topics)
+        # per topic, capped at what was published here (the recorder's own /diagnostics
+        # share that topic)
+        got = {t: min(n, topics[t].count if t in topics else 0) for t in names}
+        recorded = sum(got.values())
         published = n * len(names)
-        if '/diagnostics' in topics:
-            recorded -= max(0, topics['/diagnostics'].count - n)   # its own diagnostics
         row = {'rate_hz_per_topic': rate, 'topics': len(names),
                'msgs_per_s': round(achieved, 0), 'published': published,
-               'recorded': recorded, 'lost': published - recorded}
+               'recorded': recorded, 'lost': published - recorded,
+               'lost_by_topic': {t: n - c for t, c in got.items() if c < n},
+               # the recorder's own count of what its writer dropped (a full queue, a
+               # write error): a loss beyond it was never delivered to the recorder
+               'recorder_dropped': _recorder_dropped(tmp / f'rec-{int(rate)}.log')}
         results.append(row)
         if row['lost'] > 0:
             break
         best = row['msgs_per_s']
     return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best}
+
+
+def _recorder_dropped(log: Path):
+    """Return the writer's dropped count from the recorder's last log line (None if absent)."""
+    import re
+    try:
+        found = re.findall(r'messages written, (\d+) dropped', log.read_text(errors='replace'))
+    except OSError:
+        return None
+    return int(found[-1]) if found else None
 
 
 def _msg_class(typ: str):
@@ -744,18 +759,36 @@ def _sample(cls):
 
 
 # -- the command ---------------------------------------------------------------------------
+#: /proc/cpuinfo fields kept beside the model name: VMs name different CPU generations
+#: alike ("AMD EPYC"), and physics alone ran 5.6x on one such VM and 12x on another
+CPUINFO_KEYS = {'cpu family': 'cpu_family', 'model': 'cpu_model_id', 'stepping': 'cpu_stepping',
+                'bogomips': 'bogomips'}
+
+
 def _machine() -> dict:
     model = platform.processor() or ''
+    extra = {}
     try:
         for line in Path('/proc/cpuinfo').read_text().splitlines():
-            if line.startswith('model name'):
-                model = line.split(':', 1)[1].strip()
-                break
+            key, _, value = (part.strip() for part in line.partition(':'))
+            if not key and extra:
+                break                               # the first processor's block only
+            if key == 'model name':
+                model = value
+            elif key in CPUINFO_KEYS:
+                extra[CPUINFO_KEYS[key]] = value
     except OSError:
         pass
-    return {'cpu_model': model, 'cores': os.cpu_count(), 'python': platform.python_version(),
-            'platform': platform.platform(),
+    return {'cpu_model': model, **extra, 'cores': os.cpu_count(),
+            'python': platform.python_version(), 'platform': platform.platform(),
             'load_avg_1min_at_start': round(os.getloadavg()[0], 2)}
+
+
+def _cpu_name(m: dict) -> str:
+    """Name the CPU for a table: the model name, with its family and model when known."""
+    if m.get('cpu_family') is None:
+        return str(m.get('cpu_model'))
+    return f"{m.get('cpu_model')} (family {m['cpu_family']} model {m.get('cpu_model_id')})"
 
 
 def _get(d, *keys):
@@ -830,7 +863,7 @@ def _ratios(r: dict) -> dict:
 
 def _print(r: dict) -> None:
     print('\ntrampoline bench' + (' --quick' if r['quick'] else ''), f"({r['date']}, "
-          f"{r['machine']['cpu_model']}, {r['machine']['cores']} cores)")
+          f"{_cpu_name(r['machine'])}, {r['machine']['cores']} cores)")
     for kind in ('baseline', 'controller'):
         for layout in ('one', 'separate'):
             d = _get(r, kind, layout)
@@ -905,7 +938,7 @@ def _latch_cell(d: dict) -> str:
 def markdown(r: dict) -> str:
     """Format the figures of one run as Markdown tables (docs/PERFORMANCE.md)."""
     m = r['machine']
-    out = [f"Run `{r['command']}` on {r['date'][:10]}: {m['cpu_model']}, {m['cores']} cores, "
+    out = [f"Run `{r['command']}` on {r['date'][:10]}: {_cpu_name(m)}, {m['cores']} cores, "
            f"Python {m['python']}, load average {m['load_avg_1min_at_start']} at the start; "
            f"{r.get('wall_s', 0):.0f} s.", '',
            '| graph | layout | latency p50 / p99 / max (ms) | received | late ticks |',
