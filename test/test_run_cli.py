@@ -95,7 +95,7 @@ def test_sim_run_separate_processes_exchange_messages(tmp_path):
     # the mux's own counters, from its /diagnostics in another process
     assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int), s
     # the bridge's last status, sent as it stopped, counts every tick this process saw
-    # (its 1 Hz status of up to a second before lacked 200 to 700 of them)
+    # (its 1 Hz status of up to a second before lacked 177 and 266 of 1004 and 1024)
     assert s['sim_ticks'] >= s['samples'] - 3, (s['sim_ticks'], s['samples'])
 
 
