@@ -19,7 +19,7 @@ from trampoline_quadruped.nodes.foot_mux import ARM_DELAY_S, FootMux
 from trampoline_quadruped.nodes.gait_generator import GaitGenerator
 from trampoline_quadruped.nodes.motion_generator import MotionGenerator
 from trampoline_quadruped.ros.conversions import contacts_to_msg, ns_to_stamp
-from trampoline_quadruped.ros.qos import CMD_VEL, RELIABLE
+from trampoline_quadruped.ros.qos import CMD_VEL, FOOT_CONTACTS, IMU, RELIABLE
 
 HOPPING = str(config_path('hopping.yaml'))
 ROBOT = load_robot_config()
@@ -315,6 +315,35 @@ def test_missing_generator_publishes_at_deadline_counted_late(ros_context):
         g.executor.add_node(mot)
     finally:
         g.close()
+
+
+def test_shared_inputs_give_the_ticks_the_generators_own_subscriptions_gave(ros_context):
+    # trampoline run in one process: one /imu/data and one /foot_contacts subscription for
+    # the three generators (tick_node.share_inputs); the same feet, tick for tick, as with
+    # a subscription each, and the mux keeps its own two
+    from trampoline_quadruped.ros.tick_node import share_inputs
+    runs = []
+    for shared in (False, True):
+        g, drv, nodes = _graph(ros_context)
+        try:
+            if shared:
+                assert share_inputs(nodes) == 4
+                subs = sorted((n.get_name(), s.topic_name) for n in nodes
+                              for s in n.subscriptions if s.topic_name in (IMU, FOOT_CONTACTS))
+                assert subs == [('foot_mux', FOOT_CONTACTS), ('foot_mux', IMU),
+                                ('gait_generator', FOOT_CONTACTS), ('gait_generator', IMU)]
+            for k in range(60):
+                contacts = (1, 1, 1, 1) if k % 20 < 8 else (0, 0, 0, 0)
+                _tick(g, drv, nodes, k, contacts=contacts, rpy=(0.002 * (k % 7), 0.01, 0.0),
+                      gyro=(0.0, 0.05 * (k % 3), 0.0))
+            runs.append((dict(drv.feet), [n.counters['ticks'] for n in nodes[:3]]))
+        finally:
+            g.close()
+    (feet0, ticks0), (feet1, ticks1) = runs
+    assert ticks0 == ticks1 == [60, 60, 60]
+    assert sorted(feet0) == sorted(feet1) and len(feet0) == 60
+    for stamp in feet0:
+        np.testing.assert_allclose(feet1[stamp], feet0[stamp], atol=1e-12)
 
 
 def test_every_node_publishes_diagnostics_and_mux_reports_error_when_latched(ros_context):

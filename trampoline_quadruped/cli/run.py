@@ -179,6 +179,7 @@ def _run_in_process(args, files: List[str]) -> int:
 
     from ..ros.diagnostics import publish_final
     from ..ros.spin import freeze_startup_objects, make_executor, share_sim_clock, Spinner
+    from ..ros.tick_node import share_inputs
 
     ros_args = ['--ros-args'] + [a for f in files for a in ('--params-file', f)]
     ctx = rclpy.Context()
@@ -201,6 +202,7 @@ def _run_in_process(args, files: List[str]) -> int:
             nodes['mcap_recorder'].tap(nodes.values())
         monitor = _monitor(ctx, args)
         share_sim_clock(list(nodes.values()) + [monitor])
+        share_inputs(nodes.values())            # one IMU / contacts dispatch for the three
         executor = make_executor(ctx)
         for n in list(nodes.values()) + [monitor]:
             executor.add_node(n)

@@ -8,7 +8,7 @@ else the latest) calls :meth:`TickNode.compute` with the
 tick time (the IMU stamp) and publishes its (4, 3) result as a PolygonStamped carrying the
 same stamp. Rejected messages are counted and reported on /diagnostics.
 """
-from typing import Dict, Optional, Tuple
+from typing import Dict, Iterable, Optional, Sequence, Tuple
 
 from geometry_msgs.msg import PolygonStamped
 import numpy as np
@@ -148,6 +148,44 @@ class TickNode(Node):
         if rejected:
             return diag.WARN, self.last_error or 'inputs rejected', values
         return diag.OK, 'running', values
+
+
+def share_inputs(nodes: Iterable, topics: Sequence[str] = (IMU, FOOT_CONTACTS)) -> int:
+    """
+    One subscription per sensor topic for the generator nodes of one process.
+
+    Each generator subscribes ``/imu/data`` and ``/foot_contacts`` itself: in one process
+    that is three deliveries of each message and three dispatches by the executor, each
+    about as dear as the callback it runs. Here the first generator's subscription of a
+    topic calls every generator's handler in turn (the order the nodes are given) and the
+    others' subscriptions are destroyed. Each handler does what it did (its own checks,
+    counters, pending tick); one message, one dispatch. ``foot_mux`` keeps its own
+    subscriptions (it takes its own queues before it latches), as do other nodes. Only
+    for nodes that live and die together (one ``trampoline run`` process; the fault
+    harness removes single nodes, so it keeps a subscription each); ``ros2 node info``
+    then lists the topic under the first generator only. Returns how many subscriptions
+    were removed.
+    """
+    gens = [n for n in nodes if isinstance(n, TickNode)]
+    removed = 0
+    for topic in topics:
+        subs = [(n, s) for n in gens for s in n.subscriptions if s.topic_name == topic]
+        if len(subs) < 2:
+            continue
+        owner = subs[0][1]
+        if any(s.raw != owner.raw or s.qos_profile != owner.qos_profile for _, s in subs):
+            continue                            # not the same stream: leave them alone
+        handlers = tuple(s.callback for _, s in subs)
+
+        def fan_out(buf, handlers=handlers):
+            for handler in handlers:
+                handler(buf)
+
+        owner.callback = fan_out
+        for node, sub in subs[1:]:
+            node.destroy_subscription(sub)
+            removed += 1
+    return removed
 
 
 def robot_from_values(values: Dict):
