@@ -82,7 +82,8 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     out = bench._recorder(1.0, tmp_path, bench.Progress(1))
     (row,) = out['runs']
     assert row['published'] == 50 * row['topics'] and row['topics'] >= 10
-    assert row['lost'] == sum(row['lost_by_topic'].values()), row
+    # 750 msg/s for a second: far below what it keeps (12000 msg/s on the machines here)
+    assert row['lost'] == 0 and row['lost_by_topic'] == {}, row
     assert row['recorder_dropped'] == 0, (tmp_path / 'rec-50.log').read_text()
     assert bench._recorder_dropped(tmp_path / 'no.log') is None
 

@@ -9,6 +9,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, Paramet
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
 from rosgraph_util import Driver, DT_NS, Graph, wait_matched
+from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from trampoline_quadruped.core.attitude import rpy_to_quat
@@ -336,12 +337,27 @@ def test_shared_inputs_give_the_ticks_the_generators_own_subscriptions_gave(ros_
                 contacts = (1, 1, 1, 1) if k % 20 < 8 else (0, 0, 0, 0)
                 _tick(g, drv, nodes, k, contacts=contacts, rpy=(0.002 * (k % 7), 0.01, 0.0),
                       gyro=(0.0, 0.05 * (k % 3), 0.0))
-            runs.append((dict(drv.feet), [n.counters['ticks'] for n in nodes[:3]]))
+            for k in range(60, 66):
+                # the IMU sample before its contacts: each generator holds its tick
+                # (contacts_match by stamp under sim time) until they come
+                stamp = 1_000_000_000 + k * DT_NS
+                drv.clock(stamp)
+                assert g.spin_until(lambda: all(n.get_clock().now().nanoseconds == stamp
+                                                for n in nodes), 5)
+                imu = Imu()
+                imu.header.stamp = ns_to_stamp(stamp)
+                imu.orientation.w = 1.0
+                drv.imu_pub.publish(imu)
+                assert g.spin_until(lambda: all(n._pending is not None for n in nodes[:3]), 5)
+                drv.contacts_pub.publish(contacts_to_msg((0, 1, 1, 0), ns_to_stamp(stamp)))
+                assert g.spin_until(lambda: stamp in drv.feet, 5)
+            runs.append((dict(drv.feet), [(n.counters['ticks'], n.counters['contacts_late'])
+                                          for n in nodes[:3]]))
         finally:
             g.close()
     (feet0, ticks0), (feet1, ticks1) = runs
-    assert ticks0 == ticks1 == [60, 60, 60]
-    assert sorted(feet0) == sorted(feet1) and len(feet0) == 60
+    assert ticks0 == ticks1 == [(66, 0)] * 3
+    assert sorted(feet0) == sorted(feet1) and len(feet0) == 66
     for stamp in feet0:
         np.testing.assert_allclose(feet1[stamp], feet0[stamp], atol=1e-12)
 

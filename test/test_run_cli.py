@@ -99,6 +99,18 @@ def test_sim_run_separate_processes_exchange_messages(tmp_path):
     assert s['sim_ticks'] >= s['samples'] - 3, (s['sim_ticks'], s['samples'])
 
 
+def test_a_latch_of_the_stop_is_not_a_latch_of_the_run():
+    # separate processes: the sources stop first, so the mux's last status may report the
+    # stale IMU it saw then (a hardware run summarised "imu stale (38 ms)" without this)
+    from trampoline_quadruped.cli.run import _latched_in_run
+    stop = 5_000_000_000
+    assert _latched_in_run(True, stop - 1, stop)           # latched during the run
+    assert not _latched_in_run(True, stop, stop)           # by the stop itself
+    assert not _latched_in_run(True, stop + 40_000_000, stop)
+    assert not _latched_in_run(False, None, stop)
+    assert _latched_in_run(True, None, stop)               # no time given: kept
+
+
 def test_ctrl_c_stops_everything_and_finishes_the_bag(tmp_path):
     bag = tmp_path / 'int.mcap'
     p = subprocess.Popen([str(EXE), 'run', '--mode', 'sim', '--params', HOPPING,

@@ -762,17 +762,22 @@ def _sample(cls):
 #: /proc/cpuinfo fields kept beside the model name: VMs name different CPU generations
 #: alike ("AMD EPYC"), and physics alone ran 5.6x on one such VM and 12x on another
 CPUINFO_KEYS = {'cpu family': 'cpu_family', 'model': 'cpu_model_id', 'stepping': 'cpu_stepping',
-                'bogomips': 'bogomips'}
+                'bogomips': 'bogomips'}    # x86's names; ARM has BogoMIPS (keys lower-cased)
 
 
 def _machine() -> dict:
     model = platform.processor() or ''
     extra = {}
     try:
+        started = False
         for line in Path('/proc/cpuinfo').read_text().splitlines():
             key, _, value = (part.strip() for part in line.partition(':'))
-            if not key and extra:
-                break                               # the first processor's block only
+            key = key.lower()
+            if not key:
+                if started:
+                    break                           # the first processor's block only
+                continue
+            started = True
             if key == 'model name':
                 model = value
             elif key in CPUINFO_KEYS:

@@ -544,8 +544,16 @@ def _run_processes(args, files: List[str]) -> int:
         wall_s = time.monotonic() - t_wall0
         # The children publish their last status as they stop (run_node): spin meanwhile,
         # so the summary has their counters at the end, not those of up to a second before.
+        # The sensor sources stop first (no tick after them), the recorder last.
+        # foot_mux's stall counters stay those sent before the stop: its process keeps
+        # checking while the others exit and counts more (23 -> 29 and 3 -> 4 in two
+        # hardware runs).
         monitor.sampling = False
-        _stop_children(procs, spin=lambda: executor.spin_once(timeout_sec=0.02))
+        stop_ns = time.monotonic_ns()
+        before = {name: monitor.diag_value('foot_mux', key) for key, name in MUX_KEPT}
+        _stop_children(procs, spin=lambda: executor.spin_once(timeout_sec=0.02),
+                       monitor=monitor,
+                       groups=(DRIVERS[args.mode], None, ('mcap_recorder',)))
         extra = {'wall_s': wall_s}
         for node, key, name in (('sim_bridge', 'ticks', 'sim_ticks'),
                                 ('sim_bridge', 'missed_ticks', 'missed_ticks'),
@@ -554,18 +562,21 @@ def _run_processes(args, files: List[str]) -> int:
                                 ('foot_mux', 'assembler_late_ticks', 'late_ticks'),
                                 ('foot_mux', 'latched', 'safe_stance'),
                                 *(('foot_mux', key, name) for key, name in MUX_KEPT)):
-            v = monitor.diag_value(node, key)
+            v = before[name] if name in before else monitor.diag_value(node, key)
             if v is not None:
                 extra[name] = (v == 'True' if name == 'safe_stance' else
                                float(v) if name == 'rtf' else int(float(v)))
         if 'late_ticks' in extra:
             extra['late_ticks_steady'] = steady_late.steady(extra['late_ticks'])
+        since = monitor.diag_value('foot_mux', 'latched_mono_ns')
+        since = int(float(since)) if since else None
+        if 'safe_stance' in extra:
+            extra['safe_stance'] = _latched_in_run(extra['safe_stance'], since, stop_ns)
         if extra.get('safe_stance'):
             # the reason, as in one process: foot_mux's ERROR message says it
             message = monitor.diag_value('foot_mux', '_message') or ''
             extra['safe_reason'] = message.split('SAFE STANCE: ', 1)[-1]
-            since = monitor.diag_value('foot_mux', 'latched_mono_ns')
-            extra['safe_since_mono_ns'] = int(float(since)) if since else None
+            extra['safe_since_mono_ns'] = since
         summary = _summarise(args, _series(args, monitor), extra)
         executor.shutdown()
         monitor.destroy_node()
@@ -608,19 +619,53 @@ def _ros_arg(v) -> str:
     return str(v)
 
 
-def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0,
-                   spin=None) -> None:
+def _latched_in_run(latched: bool, since_ns, stop_ns: int) -> bool:
     """
-    SIGINT every child, wait, then SIGTERM / SIGKILL the ones that hang.
+    Tell whether foot_mux's last status reports a latch of the run, not of its stop.
 
-    ``spin``: called while the children stop after SIGINT (this process's executor), so
-    what they publish as they stop is received here.
+    With separate processes the IMU and contacts stop before the mux (the sources first),
+    and the mux's last status, sent as it stops, reports the stale input it then saw
+    ("imu stale (38 ms > 30 ms)" in a hardware run). A latch at or after ``stop_ns`` (the
+    same host's monotonic clock as the mux's ``latched_mono_ns``) is the stop's.
     """
+    return bool(latched) and (since_ns is None or since_ns < stop_ns)
+
+
+#: how long to wait, after a group of children has exited, for the last status of each
+FINAL_STATUS_WAIT_S = 1.0
+
+
+def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0,
+                   spin=None, monitor=None, groups=None) -> None:
+    """
+    SIGINT the children, wait, then SIGTERM / SIGKILL the ones that hang.
+
+    ``groups``: node names stopped together, one group after the other (``None`` for the
+    rest); all at once by default. ``spin``: called while they stop (this process's
+    executor), so what they publish as they stop is received here; with ``monitor``,
+    after a group has exited the spin goes on until each of its nodes' last status has
+    come in (at most :data:`FINAL_STATUS_WAIT_S`).
+    """
+    names = list(procs)
+    if groups is None:
+        ordered = [names]
+    else:
+        named = {n for g in groups if g is not None for n in g}
+        ordered = [[n for n in names if (n not in named if g is None else n in g)]
+                   for g in groups]
+    for group in ordered:
+        if group:
+            _stop_group({n: procs[n] for n in group}, timeout_s, spin, monitor)
+
+
+def _stop_group(procs: Dict[str, subprocess.Popen], timeout_s: float, spin,
+                monitor) -> None:
+    seen = {n: monitor.diag_counts.get(n, 0) for n in procs} if monitor is not None else {}
     for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0),
                       (signal.SIGKILL, 3.0)):
         alive = [p for p in procs.values() if p.poll() is None]
         if not alive:
-            return
+            break
         for p in alive:
             try:
                 p.send_signal(sig)
@@ -638,3 +683,11 @@ def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0,
                 p.wait(timeout=max(0.0, end - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
+    # each node's last status, sent as it stopped, may still be queued here
+    end = time.monotonic() + FINAL_STATUS_WAIT_S
+    while spin is not None and seen and time.monotonic() < end and \
+            any(monitor.diag_counts.get(n, 0) <= seen[n] for n in procs):
+        try:
+            spin()
+        except Exception:  # noqa: BLE001 - stopping; the summary does without
+            break

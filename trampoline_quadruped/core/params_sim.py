@@ -44,7 +44,8 @@ SIM_BRIDGE: Tuple[ParamSpec, ...] = (
               's', 0.0, 600.0),
     ParamSpec('min_imu_subscribers', 1, 'lockstep: wait (within startup_grace) until this '
               'many /imu/data subscriptions are matched before the first tick, so observers '
-              'in other processes (a recorder, `trampoline run`) see the run from t = 0', '',
+              'in other processes (a recorder, `trampoline run`) see the run from t = 0 (in '
+              'one `trampoline run` process the three generators share one)', '',
               0, 100, kind='int'),
     ParamSpec('max_duration', 0.0, 'stop stepping at this simulated time (0 = never)', 's',
               0.0, 1e6),

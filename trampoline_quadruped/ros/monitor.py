@@ -31,6 +31,8 @@ class RunMonitor(Node):
         self.contacts: Dict[int, np.ndarray] = {}
         self.latest_contacts = np.zeros(4, dtype=bool)
         self.diag: Dict[str, Dict[str, str]] = {}
+        #: statuses received per node name (``<node>: <task>`` -> node)
+        self.diag_counts: Dict[str, int] = {}
         #: False once the run's time is over: diagnostics still come in, samples no more
         self.sampling = True
         self._wall0 = time.monotonic()
@@ -63,6 +65,8 @@ class RunMonitor(Node):
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         for s in msg.status:
+            node = s.name.split(':')[0]
+            self.diag_counts[node] = self.diag_counts.get(node, 0) + 1
             self.diag[s.name] = {kv.key: kv.value for kv in s.values}
             self.diag[s.name]['_level'] = str(s.level[0] if isinstance(s.level, bytes)
                                               else s.level)

@@ -178,8 +178,14 @@ def share_inputs(nodes: Iterable, topics: Sequence[str] = (IMU, FOOT_CONTACTS)) 
         handlers = tuple(s.callback for _, s in subs)
 
         def fan_out(buf, handlers=handlers):
-            for handler in handlers:
-                handler(buf)
+            error = None
+            for handler in handlers:       # each one runs, as with its own subscription
+                try:
+                    handler(buf)
+                except Exception as exc:  # noqa: BLE001 - raised below, after the rest
+                    error = error or exc
+            if error is not None:
+                raise error
 
         owner.callback = fan_out
         for node, sub in subs[1:]:
