@@ -247,6 +247,23 @@ def test_fast_decoders_agree_with_the_full_ones_on_damaged_streams(edits):
                 assert _outcome(fast, buf) == _outcome(full, buf)
 
 
+def test_a_damaged_stream_that_hypothesis_found_gives_the_full_decoders_errors():
+    # an IMU sample with byte 32 set to 1, read as foot contacts: the fast path named a
+    # missing leg where the full one says the lengths differ; and a known layout whose
+    # position array is shorter than its names must not raise IndexError
+    imu = cdr.ImuEncoder('imu_link').encode(1, 2, (0, 0, 0, 1.0), (0, 0, 0), (0, 0, 9.8))
+    bad = imu[:32] + b'\x01' + imu[33:]
+    for fast, full in _fast_and_full():
+        assert _outcome(fast, bad) == _outcome(full, bad)
+    d = RawDecoders()
+    good = cdr.JointStateEncoder(LEGS).encode(1, 2, [1.0] * 4)
+    d.contacts(good)
+    short = serialize_message(JointState(name=list(LEGS), position=[1.0] * 3))
+    for dec in (d.contacts, contacts_from_raw):
+        with pytest.raises(ValueError, match='lengths differ'):
+            dec(short)
+
+
 def test_imu_tick_decodes_a_sample_once_for_the_nodes_of_a_thread(monkeypatch):
     import threading
 

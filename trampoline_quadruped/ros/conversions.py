@@ -165,6 +165,8 @@ class RawDecoders:
         """As :func:`contacts_from_raw`."""
         sec, nsec, names, position, _, _ = self._joints.decode(buf)
         stamp = cdr.stamp_ns(sec, nsec)
+        if len(names) != len(position):   # first, as contacts_by_name (and no IndexError)
+            raise ValueError('name and position lengths differ')
         if names is not self._names:
             self._index = tuple(_leg_positions(names))
             self._names = names
