@@ -9,35 +9,16 @@ from geometry_msgs.msg import PolygonStamped, Twist
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rosgraph_util import DT_NS
-from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
-from test_ros_graph import _graph, _run_until_armed, _tick
+from test_ros_graph import _graph, _imu_only, _run_until_armed, _tick
 
 from trampoline_quadruped.core.robot import load_robot_config
 from trampoline_quadruped.nodes.foot_mux import ARM_DELAY_S, header_stamp_ns
 from trampoline_quadruped.ros import cdr
 from trampoline_quadruped.ros import diagnostics as diag
-from trampoline_quadruped.ros.conversions import ns_to_stamp
 from trampoline_quadruped.ros.qos import CMD_VEL, FOOT_POSITIONS, RELIABLE
 
 ROBOT = load_robot_config()
-
-
-def _imu_only(g, drv, nodes, k):
-    """Run a tick whose /foot_contacts never comes: the clock and the IMU sample only."""
-    stamp = 1_000_000_000 + k * DT_NS
-    drv.clock(stamp)
-    assert g.spin_until(lambda: all(n.get_clock().now().nanoseconds == stamp
-                                    for n in nodes), 5)
-    msg = Imu()
-    msg.header.stamp = ns_to_stamp(stamp)
-    msg.header.frame_id = 'imu_link'
-    msg.orientation.w = 1.0
-    drv.imu_pub.publish(msg)
-    mux = nodes[3]
-    g.spin_until(lambda: mux._imu_stamp_ns == stamp, 2)
-    return stamp
 
 
 def _armed_from(g, drv, nodes, k):

@@ -80,6 +80,22 @@ def _tick(g, drv, nodes, k, contacts=(1, 1, 1, 1), rpy=(0.0, 0.0, 0.0),
     return stamp
 
 
+def _imu_only(g, drv, nodes, k):
+    """Run a tick whose /foot_contacts has not come: the clock and the IMU sample only."""
+    stamp = 1_000_000_000 + k * DT_NS
+    drv.clock(stamp)
+    assert g.spin_until(lambda: all(n.get_clock().now().nanoseconds == stamp
+                                    for n in nodes), 5)
+    msg = Imu()
+    msg.header.stamp = ns_to_stamp(stamp)
+    msg.header.frame_id = 'imu_link'
+    msg.orientation.w = 1.0
+    drv.imu_pub.publish(msg)
+    mux = nodes[3]
+    g.spin_until(lambda: mux._imu_stamp_ns == stamp, 2)
+    return stamp
+
+
 def _timeline(n):
     """Stand 0.6 s, then hop: 0.1 s stance / 0.25 s flight, with a pitch wobble."""
     out = []
@@ -340,14 +356,7 @@ def test_shared_inputs_give_the_ticks_the_generators_own_subscriptions_gave(ros_
             for k in range(60, 66):
                 # the IMU sample before its contacts: each generator holds its tick
                 # (contacts_match by stamp under sim time) until they come
-                stamp = 1_000_000_000 + k * DT_NS
-                drv.clock(stamp)
-                assert g.spin_until(lambda: all(n.get_clock().now().nanoseconds == stamp
-                                                for n in nodes), 5)
-                imu = Imu()
-                imu.header.stamp = ns_to_stamp(stamp)
-                imu.orientation.w = 1.0
-                drv.imu_pub.publish(imu)
+                stamp = _imu_only(g, drv, nodes, k)
                 assert g.spin_until(lambda: all(n._pending is not None for n in nodes[:3]), 5)
                 drv.contacts_pub.publish(contacts_to_msg((0, 1, 1, 0), ns_to_stamp(stamp)))
                 assert g.spin_until(lambda: stamp in drv.feet, 5)
