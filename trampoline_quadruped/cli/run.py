@@ -551,9 +551,8 @@ def _run_processes(args, files: List[str]) -> int:
         monitor.sampling = False
         stop_ns = time.monotonic_ns()
         before = {name: monitor.diag_value('foot_mux', key) for key, name in MUX_KEPT}
-        _stop_children(procs, spin=lambda: executor.spin_once(timeout_sec=0.02),
-                       monitor=monitor,
-                       groups=(DRIVERS[args.mode], None, ('mcap_recorder',)))
+        _stop_children(procs, (DRIVERS[args.mode], None, ('mcap_recorder',)),
+                       lambda: executor.spin_once(timeout_sec=0.02), monitor)
         extra = {'wall_s': wall_s}
         for node, key, name in (('sim_bridge', 'ticks', 'sim_ticks'),
                                 ('sim_bridge', 'missed_ticks', 'missed_ticks'),
@@ -635,32 +634,27 @@ def _latched_in_run(latched: bool, since_ns, stop_ns: int) -> bool:
 FINAL_STATUS_WAIT_S = 1.0
 
 
-def _stop_children(procs: Dict[str, subprocess.Popen], timeout_s: float = 10.0,
-                   spin=None, monitor=None, groups=None) -> None:
+def _stop_children(procs: Dict[str, subprocess.Popen], groups, spin, monitor,
+                   timeout_s: float = 10.0) -> None:
     """
-    SIGINT the children, wait, then SIGTERM / SIGKILL the ones that hang.
+    SIGINT the children group by group, then SIGTERM / SIGKILL the ones that hang.
 
     ``groups``: node names stopped together, one group after the other (``None`` for the
-    rest); all at once by default. ``spin``: called while they stop (this process's
-    executor), so what they publish as they stop is received here; with ``monitor``,
-    after a group has exited the spin goes on until each of its nodes' last status has
-    come in (at most :data:`FINAL_STATUS_WAIT_S`).
+    rest). ``spin`` is called while they stop (this process's executor), so what they
+    publish as they stop reaches ``monitor``; after a group has exited the spin goes on
+    until each of its nodes' last status has come in (at most
+    :data:`FINAL_STATUS_WAIT_S`).
     """
-    names = list(procs)
-    if groups is None:
-        ordered = [names]
-    else:
-        named = {n for g in groups if g is not None for n in g}
-        ordered = [[n for n in names if (n not in named if g is None else n in g)]
-                   for g in groups]
-    for group in ordered:
+    named = {n for g in groups if g is not None for n in g}
+    for g in groups:
+        group = [n for n in procs if (n not in named if g is None else n in g)]
         if group:
             _stop_group({n: procs[n] for n in group}, timeout_s, spin, monitor)
 
 
 def _stop_group(procs: Dict[str, subprocess.Popen], timeout_s: float, spin,
                 monitor) -> None:
-    seen = {n: monitor.diag_counts.get(n, 0) for n in procs} if monitor is not None else {}
+    seen = {n: monitor.diag_counts.get(n, 0) for n in procs}
     for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0),
                       (signal.SIGKILL, 3.0)):
         alive = [p for p in procs.values() if p.poll() is None]
@@ -685,7 +679,7 @@ def _stop_group(procs: Dict[str, subprocess.Popen], timeout_s: float, spin,
                 pass
     # each node's last status, sent as it stopped, may still be queued here
     end = time.monotonic() + FINAL_STATUS_WAIT_S
-    while spin is not None and seen and time.monotonic() < end and \
+    while spin is not None and time.monotonic() < end and \
             any(monitor.diag_counts.get(n, 0) <= seen[n] for n in procs):
         try:
             spin()
