@@ -68,11 +68,31 @@ def test_dynamixel_byte_stuffing_round_trip():
     assert pkt.params == struct.pack('<H', 0x1234) + params
 
 
-@given(st.binary(max_size=64))
+@given(st.one_of(st.binary(max_size=64),
+                 st.lists(st.sampled_from([0xFF, 0xFD, 0x00]), max_size=40).map(bytes)))
 def test_stuffing_inverse_property(data):
     s = dxl.stuff(data)
     assert dxl.unstuff(s) == data
     assert H('FF FF FD 00') not in s
+
+
+def _stuff_by_byte(payload: bytes) -> bytes:
+    out = bytearray()
+    for b in payload:
+        out.append(b)
+        if b == 0xFD and out[-3:-1] == b'\xff\xff':
+            out.append(0xFD)
+    return bytes(out)
+
+
+@given(st.lists(st.sampled_from([0xFF, 0xFD, 0x00]), max_size=40).map(bytes))
+def test_stuffing_without_a_run_passes_bytes_through_else_stuffs_each(data):
+    # stuff/unstuff return the bytes as they are when there is no run (the 200 Hz case):
+    # the same bytes as the byte loop, whether or not a run is there
+    assert dxl.stuff(data) == _stuff_by_byte(data)
+    assert dxl.unstuff(_stuff_by_byte(data)) == data
+    if H('FF FF FD') not in data:
+        assert dxl.stuff(data) == data
 
 
 def test_dynamixel_garbage_prefix_and_resync():
@@ -485,6 +505,23 @@ def test_parsers_resync_after_random_garbage(name, garbage, split):
     k = split % (len(stream) + 1)
     out = p.feed(stream[:k]) + p.feed(stream[k:])
     assert out[-len(ref) * 2:] == ref * 2
+
+
+@pytest.mark.parametrize('name, garbage', [
+    ('feetech', b'\xff\xff\x00'),                       # LEN = the next header's FF
+    ('feetech', b'\xff\xff\x01\x64'),                   # LEN 100
+    ('dynamixel', b'\xff\xff\xfd\x00\x01\x00\x02'),     # LEN 512
+])
+def test_a_garbage_header_does_not_hold_back_the_packets_behind_it(name, garbage):
+    # The packets after a bogus header's declared length come out at once, not once that
+    # many bytes have arrived (found by hypothesis: all three swallowed); a packet that is
+    # only incomplete still waits for its bytes.
+    make, raw = VALID[name]
+    ref = make().feed(raw)
+    p = make()
+    assert p.feed(garbage + raw * 3) == ref * 3 and p.resyncs >= 1
+    p = make()
+    assert p.feed(raw[:-1]) == [] and p.feed(raw[-1:]) == ref and p.resyncs == 0
 
 
 def test_parsers_ignore_non_bytes():

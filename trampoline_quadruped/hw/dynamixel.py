@@ -54,6 +54,11 @@ def _make_table() -> Tuple[int, ...]:
 _TABLE = _make_table()
 
 
+#: what stuffing looks for, and what it leaves (the run and the stuffed FD)
+_HEADER_TAIL = b'\xff\xff\xfd'
+_STUFFED = b'\xff\xff\xfd\xfd'
+
+
 def crc16(data: bytes, crc: int = 0) -> int:
     """CRC-16 of Protocol 2.0 (poly 0x8005, init 0, MSB first) of ``data``; 0..0xFFFF."""
     for b in data:
@@ -63,6 +68,8 @@ def crc16(data: bytes, crc: int = 0) -> int:
 
 def stuff(payload: bytes) -> bytes:
     """Insert an ``FD`` after every ``FF FF FD`` in INST..PARAM bytes."""
+    if _HEADER_TAIL not in payload:
+        return bytes(payload)           # nothing to stuff: nearly every packet
     out = bytearray()
     for b in payload:
         out.append(b)
@@ -74,6 +81,8 @@ def stuff(payload: bytes) -> bytes:
 
 def unstuff(payload: bytes) -> bytes:
     """Remove the stuffing ``FD`` after every ``FF FF FD``; inverse of :func:`stuff`."""
+    if _STUFFED not in payload:
+        return bytes(payload)           # no FF FF FD FD: nothing was stuffed
     out = bytearray()
     i = 0
     n = len(payload)
@@ -204,6 +213,10 @@ class Parser(StreamParser):
                 continue
             total = 7 + length
             if len(buf) < total:
+                if self._whole_packet_later(HEADER, self._valid_at):
+                    self.resyncs += 1
+                    self._skip(1)
+                    continue
                 return out
             frame = bytes(buf[:total])
             if crc16(frame[:-2]) != (frame[-2] | (frame[-1] << 8)):
@@ -222,6 +235,18 @@ class Parser(StreamParser):
                 pkt = Packet(frame[4], inst, bytes(body[1:]))
             self.packets += 1
             out.append(pkt)
+
+    def _valid_at(self, k: int) -> bool:
+        """Tell whether a whole packet with a good CRC starts at ``k`` of the buffer."""
+        buf = self._buf
+        if len(buf) < k + 7:
+            return False
+        length = buf[k + 5] | (buf[k + 6] << 8)
+        if length < 3 or length > self._max_length or buf[k + 4] == 0xFD:
+            return False
+        end = k + 7 + length
+        return (len(buf) >= end
+                and crc16(bytes(buf[k:end - 2])) == (buf[end - 2] | (buf[end - 1] << 8)))
 
 
 def decode_sync_read_params(params: bytes) -> Tuple[int, int, List[int]]:

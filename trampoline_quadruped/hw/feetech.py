@@ -197,6 +197,10 @@ class Parser(StreamParser):
                 continue
             total = 4 + length
             if len(buf) < total:
+                if self._whole_packet_later(HEADER, self._valid_at):
+                    self.resyncs += 1
+                    self._skip(1)
+                    continue
                 return out
             frame = bytes(buf[:total])
             if checksum(frame[2:-1]) != frame[-1]:
@@ -206,6 +210,14 @@ class Parser(StreamParser):
             del buf[:total]
             self.packets += 1
             out.append(Packet(sid, frame[4], frame[5:-1]))
+
+    def _valid_at(self, k: int) -> bool:
+        """Tell whether a whole packet with a good checksum starts at ``k`` of the buffer."""
+        buf = self._buf
+        if len(buf) < k + 4 or buf[k + 2] == 0xFF or buf[k + 3] < 2:
+            return False
+        end = k + 4 + buf[k + 3]
+        return len(buf) >= end and checksum(buf[k + 2:end - 1]) == buf[end - 1]
 
 
 def packet_bytes(n_params: int) -> int:

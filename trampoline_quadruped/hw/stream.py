@@ -60,6 +60,24 @@ class StreamParser:
             self._skip(start)
         return True
 
+    def _whole_packet_later(self, header: bytes, valid_at) -> bool:
+        """
+        Tell whether a whole valid packet starts after the packet begun at the buffer's start.
+
+        For a parser whose packet at the start is not complete yet: a garbage "header"
+        (noise, a packet cut by a reconnect) can declare a length that swallows the real
+        packets behind it until that many bytes have come. A later header from which
+        ``valid_at(k)`` finds a whole packet with a good checksum says the first one is
+        garbage: the parser skips it then, not a bogus length later.
+        """
+        buf = self._buf
+        k = buf.find(header, 1)
+        while k >= 0:
+            if valid_at(k):
+                return True
+            k = buf.find(header, k + 1)
+        return False
+
     def feed(self, data: bytes) -> List:
         """Consume ``data``; return the packets it completed (possibly none)."""
         try:
