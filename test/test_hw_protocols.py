@@ -472,6 +472,43 @@ def test_debounce_is_time_based():
         fsp.Debouncer(float('nan'))
 
 
+def _debounce_reference(readings, debounce_ns):
+    """Apply the debounce rule switch by switch: [(state, changed) per reading], flips."""
+    state, since, out, flips = [False] * 4, [None] * 4, [], 0
+    for raw, t in readings:
+        changed = False
+        for i in range(4):
+            if raw[i] == state[i]:
+                since[i] = None
+                continue
+            since[i] = t if since[i] is None else since[i]
+            if t - since[i] >= debounce_ns:
+                state[i], since[i], changed = raw[i], None, True
+                flips += 1
+        out.append((tuple(state), changed))
+    return out, flips
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 15), st.integers(0, 4)), max_size=120),
+       st.sampled_from([0.0, 0.001, 0.003, 0.005]), st.booleans())
+def test_debounce_matches_the_rule_switch_by_switch(readings, debounce, as_mask):
+    # readings as frames carry them (a bit mask) or as 4 values, at 0-4 ms steps
+    t, timed = 0, []
+    for bits, step in readings:
+        t += step * 1_000_000
+        timed.append(([bool((bits >> i) & 1) for i in range(4)], t))
+    d = fsp.Debouncer(debounce)
+    got = []
+    for (raw, t), (bits, _) in zip(timed, readings):
+        changed = d.update(bits if as_mask else raw, t)
+        got.append((tuple(bool(v) for v in d.state), changed))
+    want, flips = _debounce_reference(timed, d.debounce_ns)
+    assert got == want and d.changes == flips
+    with pytest.raises(ValueError, match='4 values'):
+        d.update([True, False], t)
+
+
 PARSERS = [dxl.Parser, feetech.Parser, wit.Parser, fsp.Parser]
 
 

@@ -137,7 +137,7 @@ class Parser(StreamParser):
             if len(buf) < FRAME_LEN:
                 return out
             seq, bits, crc = buf[2], buf[3], buf[4]
-            if crc8(bytes((seq, bits))) != crc or bits & 0xF0:
+            if _TABLE[_TABLE[seq] ^ bits] != crc or bits & 0xF0:   # crc8((seq, bits))
                 self.bad_crc += 1
                 self._skip(1)
                 continue
@@ -173,6 +173,10 @@ class Debouncer:
     A switch's debounced state changes only after its raw reading has differed from the
     debounced state continuously for ``debounce_s`` seconds; any reading equal to the
     debounced state restarts the wait. ``debounce_s = 0`` passes readings through.
+
+    :attr:`state` is the debounced state, bool (4,) in leg order (read it; it changes only
+    through :meth:`update`). The driver feeds a frame's bit mask (``SwitchFrame.bits``):
+    a reading equal to the state, nearly every one of a 1 kHz stream, is one comparison.
     """
 
     def __init__(self, debounce_s: float, initial=(False,) * N_SWITCHES):
@@ -180,13 +184,16 @@ class Debouncer:
             raise ValueError(f'debounce must be a finite time >= 0 s, got {debounce_s!r}')
         self.debounce_ns = int(round(debounce_s * 1e9))
         self.state = np.array(initial, dtype=bool)
+        self._bits = _mask(self.state)
         self._since: List[Optional[int]] = [None] * N_SWITCHES
+        self._pending = False                   # some entry of _since is set
         self.changes = 0
 
     def next_change_ns(self) -> Optional[int]:
         """Return the earliest time a pending change can complete, or None."""
-        pending = [t for t in self._since if t is not None]
-        return min(pending) + self.debounce_ns if pending else None
+        if not self._pending:
+            return None
+        return min(t for t in self._since if t is not None) + self.debounce_ns
 
     def frames_to_wait(self, t_ns: int, period_ns: int) -> int:
         """
@@ -207,21 +214,43 @@ class Debouncer:
 
     def update(self, raw, t_ns: int) -> bool:
         """
-        Feed one raw reading (bool (4,)) taken at ``t_ns``.
+        Feed one raw reading taken at ``t_ns``.
+
+        :param raw: a bit mask (bit i: switch i pressed, as in a frame) or 4 truthy values
+            in leg order.
 
         :returns: True when the debounced state changed.
         """
-        raw = np.asarray(raw, dtype=bool)
+        bits = (raw & 0x0F) if type(raw) is int else _mask(raw)
+        differ = bits ^ self._bits
+        if not differ:
+            if self._pending:                   # every switch agrees: no wait goes on
+                self._since = [None] * N_SWITCHES
+                self._pending = False
+            return False
         changed = False
+        since = self._since
         for i in range(N_SWITCHES):
-            if raw[i] == self.state[i]:
-                self._since[i] = None
+            if not (differ >> i) & 1:
+                since[i] = None
                 continue
-            if self._since[i] is None:
-                self._since[i] = t_ns
-            if t_ns - self._since[i] >= self.debounce_ns:
-                self.state[i] = raw[i]
-                self._since[i] = None
+            if since[i] is None:
+                since[i] = t_ns
+            if t_ns - since[i] >= self.debounce_ns:
+                self._bits ^= 1 << i
+                self.state[i] = not self.state[i]
+                since[i] = None
                 self.changes += 1
                 changed = True
+        self._pending = any(t is not None for t in since)
         return changed
+
+
+def _mask(raw) -> int:
+    """4 truthy values in leg order (or an int mask) -> the frame's bit mask."""
+    if isinstance(raw, (int, np.integer)):
+        return int(raw) & 0x0F
+    raw = np.asarray(raw, dtype=bool).reshape(-1)
+    if raw.shape != (N_SWITCHES,):
+        raise ValueError(f'a switch reading needs {N_SWITCHES} values, got {raw.shape[0]}')
+    return sum(1 << i for i in range(N_SWITCHES) if raw[i])

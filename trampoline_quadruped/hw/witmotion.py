@@ -26,7 +26,7 @@ published.
 from dataclasses import dataclass
 import math
 import struct
-from typing import Dict, FrozenSet, Iterable, List, Optional, Tuple
+from typing import Dict, FrozenSet, Iterable, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 
@@ -60,8 +60,7 @@ BAUD_CODES = {4800: 0x01, 9600: 0x02, 19200: 0x03, 38400: 0x04, 57600: 0x05, 115
 RSW_BITS = {0x50: 0x001, ACC: 0x002, GYRO: 0x004, ANGLE: 0x008, 0x54: 0x010, QUAT: 0x200}
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     """One decoded frame: ``kind`` (0x50..0x5A) and its four int16 values."""
 
     kind: int
@@ -199,6 +198,7 @@ class BurstAssembler:
         self._orient = QUAT if orientation == 'quaternion' else ANGLE
         self._base: FrozenSet[int] = frozenset((ACC, GYRO, self._orient))
         self.required: FrozenSet[int] = self._base
+        self._with_angles: FrozenSet[int] = self._base | {ANGLE}
         # 0x53 in quaternion mode: kept for the comparison, required once seen
         self._check_angles = self._orient == QUAT and angle_tol_rad is not None
         self.quat_norm_tol = float(quat_norm_tol)
@@ -226,7 +226,7 @@ class BurstAssembler:
     def add(self, frame: Frame, stamp_ns: int) -> Optional[ImuSample]:
         """Add one frame received at ``stamp_ns``; return a sample if it completes one."""
         if frame.kind == ANGLE and self._check_angles:
-            self.required = self._base | {ANGLE}
+            self.required = self._with_angles
         if frame.kind not in self.required:
             return None
         # The device sends acceleration first in every burst: a new 0x51 (or any repeated
@@ -278,14 +278,15 @@ class BurstAssembler:
         if not abs(n - 1.0) <= self.quat_norm_tol:
             self.rejected_norm += 1
             return None
-        q = np.array([x / n, y / n, z / n, w / n])
+        q = (x / n, y / n, z / n, w / n)
         if angles is not None:
             self.compared += 1
-            q_angles = np.asarray(rpy_to_quat(*frame_angles(angles)), dtype=float)
-            if not quat_angle(q, q_angles) <= self.angle_tol_rad:
+            # frame_angles' arithmetic, in floats (no arrays for a check)
+            roll, pitch, yaw = (math.radians(v / 32768.0 * 180.0) for v in angles.values[:3])
+            if not quat_angle(q, rpy_to_quat(roll, pitch, yaw).tolist()) <= self.angle_tol_rad:
                 self.rejected_angles += 1
                 return None
-        return q
+        return np.array(q)
 
 
 class BurstWaiter:

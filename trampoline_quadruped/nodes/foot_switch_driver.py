@@ -107,7 +107,7 @@ class FootSwitchDriver(Node):
                     continue  # no new reading: neither the board clock nor the state moves
                 if f.advance is not None:
                     self._board_ns += f.advance * period_ns
-                changed |= self.debouncer.update(f.pressed, self._board_ns)
+                changed |= self.debouncer.update(f.bits, self._board_ns)
                 advanced = True
                 self.last_advance_mono = now
                 self._repeats_at_advance = self.parser.repeated_frames

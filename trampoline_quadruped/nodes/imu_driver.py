@@ -101,9 +101,8 @@ class ImuDriver(Node):
         sec, nsec = cdr.split_ns(stamp_ns)
         # Serialized by ros/cdr.py (the same bytes rclpy would send, without its per-field
         # conversion of three covariance arrays per sample).
-        self.pub.publish(self._encoder.encode(sec, nsec, [float(v) for v in s.quat],
-                                              [float(v) for v in s.gyro],
-                                              [float(v) for v in s.accel]))
+        self.pub.publish(self._encoder.encode(sec, nsec, s.quat.tolist(), s.gyro.tolist(),
+                                              s.accel.tolist()))
         self.published += 1
         self._last_sample_mono = time.monotonic()
         self._rate_n += 1
