@@ -1,6 +1,8 @@
 """hw/transport.py: the reader thread on a tty (poll + VMIN) and on a port without a fd."""
 import os
 import pty
+import sys
+import threading
 import time
 import tty
 
@@ -84,3 +86,34 @@ def test_a_driver_changes_the_wake_up_size_between_reads():
     finally:
         t.close()
         os.close(slave)
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='prctl(PR_SET_NAME)')
+def test_reader_threads_carry_their_names_in_the_kernel():
+    # top -H, ps -L and tools/thread_cpu.py show which driver's thread uses the CPU
+    from trampoline_quadruped.hw.threads import name_os_thread, os_thread_name
+
+    def comm(tid):
+        with open(f'/proc/self/task/{tid}/comm') as f:
+            return f.read().strip()
+
+    ports = [SerialTransport('loop://', 115200, lambda data: None, name=name).start()
+             for name in ('servo_bus_driver', 'foot_switch_driver', 'imu_driver')]
+    try:                        # started together: each one named (the first loads libc)
+        assert all(t.wait_connected(3.0) for t in ports)
+        assert [comm(t._thread.native_id) for t in ports] == [
+            'servo_bus-rx', 'foot_switch-rx', 'imu-rx']
+    finally:
+        for t in ports:
+            t.close()
+    assert os_thread_name('servo_bus_driver-bus') == 'servo_bus-bus'
+    seen = {}
+
+    def named():
+        seen['ok'] = name_os_thread()
+        seen['comm'] = comm(threading.get_native_id())
+
+    th = threading.Thread(target=named, name='a-name-longer-than-the-kernel-keeps')
+    th.start()
+    th.join()
+    assert seen == {'ok': True, 'comm': 'a-name-longer-t'}   # 15 bytes

@@ -27,6 +27,7 @@ import numpy as np
 from . import foot_switch_protocol as fsp
 from . import witmotion
 from .servo_bus import control_table, ServoState
+from .threads import name_os_thread
 
 
 class PtyDevice:
@@ -176,6 +177,7 @@ class PtyDevice:
                 done()
 
     def _run(self) -> None:
+        name_os_thread()
         next_tick = time.monotonic()
         while not self._stop.is_set():
             fd = self._master

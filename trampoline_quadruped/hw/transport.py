@@ -27,6 +27,8 @@ from typing import Callable, Dict, Optional
 
 import serial
 
+from .threads import name_os_thread
+
 #: the longest ``poll()`` wait: bounds the reaction to :meth:`SerialTransport.close`
 POLL_TIMEOUT_MS = 100
 _READ_SIZE = 4096
@@ -172,6 +174,7 @@ class SerialTransport:
                 pass
 
     def _run(self) -> None:
+        name_os_thread()
         backoff = self._backoff_min
         while not self._stop.is_set():
             try:

@@ -19,6 +19,7 @@ from ..core.legs import JOINT_NAMES
 from ..core.robot import load_robot_config
 from ..hw import servo_bus
 from ..hw.bus_client import ServoBusClient
+from ..hw.threads import name_os_thread
 from ..ros import cdr
 from ..ros.conversions import RawDecoders
 from ..ros.diagnostics import Diagnostics, ERROR, OK, WARN
@@ -208,6 +209,7 @@ class ServoBusDriver(Node):
                 self.bus.sync_write(addr, 1, {sid: bytes([wd]) for sid in self.map.ids})
 
     def _loop(self) -> None:
+        name_os_thread()
         period = 1.0 / self.params.values['tick_rate']
         next_t = time.monotonic()
         while not self._stop.is_set():

@@ -38,6 +38,8 @@ from typing import Callable, Dict, List, Optional, Tuple
 from mcap.writer import CompressionType, IndexType, Writer
 import yaml
 
+from ..hw.threads import name_os_thread
+
 LIBRARY = 'trampoline_quadruped mcap_recorder'
 PART_SUFFIX = '.part'
 #: the writer thread takes what is queued in batches this far apart: woken per message
@@ -338,6 +340,7 @@ class BagWriter:
 
     # -- writer thread ----------------------------------------------------------------
     def _run(self) -> None:
+        name_os_thread()
         try:
             self._loop()
         except Exception as exc:  # noqa: BLE001 - report, never die silently

@@ -1,0 +1,77 @@
+r"""
+CPU time and wake-ups of each thread of a running process, from ``/proc``.
+
+    .venv/bin/python tools/thread_cpu.py PID [--seconds 14]
+
+Reads ``/proc/PID/task/*/stat`` (utime + stime) and ``status`` (voluntary context
+switches) at the start and the end of the window and prints, per thread, its % of one
+core and its voluntary switches a second (each wait for a read, a lock, the GIL or a
+timer counts one), largest first. The drivers' and the recorder's threads carry their
+names (``imu-rx``, ``servo_bus-bus``, ``mcap_writer``, ``sim-imu``: hw/threads.py);
+rclpy's, DDS's and the main thread show as ``python`` or their own names, the main
+thread marked. For a hardware run:
+
+    .venv/bin/python -m trampoline_quadruped.hw.simulators --ports-yaml PORTS &
+    .venv/bin/trampoline run --mode hardware --params config/hardware.yaml \
+        --params PORTS --params config/hopping.yaml --duration 30 --quiet &
+    sleep 8; .venv/bin/python tools/thread_cpu.py $(pgrep -f "run --mode hardware" | tail -1)
+
+(``tail -1``: the ROS wheels re-execute the interpreter once, the second pid is the run.)
+Asserts nothing; compare runs made one after the other, this machine's speed drifts.
+"""
+import argparse
+import os
+import sys
+import time
+
+
+def snapshot(pid: int) -> dict:
+    """Return {tid: (name, cpu ticks, voluntary switches)} of every thread of ``pid`` now."""
+    out = {}
+    base = f'/proc/{pid}/task'
+    for tid in os.listdir(base):
+        try:
+            with open(f'{base}/{tid}/stat') as f:
+                head, tail = f.read().rsplit(')', 1)
+            fields = tail.split()
+            name = head.split('(', 1)[1]
+            switches = 0
+            with open(f'{base}/{tid}/status') as f:
+                for line in f:
+                    if line.startswith('voluntary_ctxt_switches:'):
+                        switches = int(line.split()[1])
+            out[int(tid)] = (name, int(fields[11]) + int(fields[12]), switches)
+        except (OSError, IndexError, ValueError):
+            continue                      # the thread ended meanwhile
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
+    ap.add_argument('pid', type=int)
+    ap.add_argument('--seconds', type=float, default=14.0)
+    args = ap.parse_args(argv)
+    hz = os.sysconf('SC_CLK_TCK')
+    try:
+        a, t0 = snapshot(args.pid), time.monotonic()
+        time.sleep(args.seconds)
+        b, t1 = snapshot(args.pid), time.monotonic()
+    except FileNotFoundError:
+        print(f'no process {args.pid}', file=sys.stderr)
+        return 1
+    dt = t1 - t0
+    rows = []
+    for tid, (name, cpu, sw) in b.items():
+        _, cpu0, sw0 = a.get(tid, (name, cpu, sw))
+        label = f'{name} (main)' if tid == args.pid else name
+        rows.append((100.0 * (cpu - cpu0) / hz / dt, (sw - sw0) / dt, label, tid))
+    rows.sort(reverse=True)
+    print(f'pid {args.pid}, {dt:.1f} s: {sum(r[0] for r in rows):.1f} % of one core')
+    for pct, sw, label, tid in rows:
+        if pct >= 0.05 or sw >= 1:
+            print(f'  {pct:5.1f} %  {sw:7.0f} switches/s  {label} [{tid}]')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
