@@ -505,8 +505,11 @@ def test_debounce_matches_the_rule_switch_by_switch(readings, debounce, as_mask)
         got.append((tuple(bool(v) for v in d.state), changed))
     want, flips = _debounce_reference(timed, d.debounce_ns)
     assert got == want and d.changes == flips
-    with pytest.raises(ValueError, match='4 values'):
-        d.update([True, False], t)
+    for bad in ([True, False], [[1, 0], [0, 1]], [1, 0, 0, 0, 1], True, 16, -1):
+        with pytest.raises(ValueError, match='switch'):
+            d.update(bad, t)
+    with pytest.raises(ValueError):
+        d.state[0] = True                       # read-only: only update() changes it
 
 
 PARSERS = [dxl.Parser, feetech.Parser, wit.Parser, fsp.Parser]
@@ -559,6 +562,18 @@ def test_a_garbage_header_does_not_hold_back_the_packets_behind_it(name, garbage
     assert p.feed(garbage + raw * 3) == ref * 3 and p.resyncs >= 1
     p = make()
     assert p.feed(raw[:-1]) == [] and p.feed(raw[-1:]) == ref and p.resyncs == 0
+
+
+def test_a_real_feetech_packet_holding_a_packet_in_its_params_is_not_split():
+    # Feetech has no byte stuffing: params can hold FF FF id len .. with a good checksum.
+    # One such packet after an incomplete head is no evidence of garbage (found in review:
+    # the head was skipped and the inner "packet" of id 2 came out instead).
+    raw = feetech.encode_status(1, 0, bytes([0xFF, 0xFF, 0x02, 0x02, 0x00, 0xFB, 0x00, 0x00]))
+    whole = feetech.Parser().feed(raw)
+    assert len(whole) == 1 and whole[0].servo_id == 1
+    for k in range(1, len(raw)):
+        p = feetech.Parser()
+        assert p.feed(raw[:k]) + p.feed(raw[k:]) == whole, k
 
 
 def test_parsers_ignore_non_bytes():

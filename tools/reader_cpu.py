@@ -89,8 +89,7 @@ def back_to_back_imu(n: int) -> float:
         waiter.after_read(parser, asm, completions)
         for s in samples:
             s = mounting.apply(s)
-            enc.encode(1, 2, list(map(float, s.quat)), list(map(float, s.gyro)),
-                       list(map(float, s.accel)))
+            enc.encode(1, 2, s.quat.tolist(), s.gyro.tolist(), s.accel.tolist())  # the driver's
     if asm.samples != n:
         raise SystemExit(f'only {asm.samples} of {n} samples assembled')
     return (time.perf_counter() - t0) / n * 1e6

@@ -17,6 +17,7 @@ thread marked. For a hardware run:
     sleep 8; .venv/bin/python tools/thread_cpu.py $(pgrep -f "run --mode hardware" | tail -1)
 
 (``tail -1``: the ROS wheels re-execute the interpreter once, the second pid is the run.)
+A thread born in the window counts from its start; one that ended in it is not seen.
 Asserts nothing; compare runs made one after the other, this machine's speed drifts.
 """
 import argparse
@@ -62,7 +63,7 @@ def main(argv=None) -> int:
     dt = t1 - t0
     rows = []
     for tid, (name, cpu, sw) in b.items():
-        _, cpu0, sw0 = a.get(tid, (name, cpu, sw))
+        _, cpu0, sw0 = a.get(tid, (name, 0, 0))      # born in the window: all of it
         label = f'{name} (main)' if tid == args.pid else name
         rows.append((100.0 * (cpu - cpu0) / hz / dt, (sw - sw0) / dt, label, tid))
     rows.sort(reverse=True)

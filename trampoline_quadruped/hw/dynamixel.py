@@ -213,9 +213,11 @@ class Parser(StreamParser):
                 continue
             total = 7 + length
             if len(buf) < total:
-                if self._whole_packet_later(HEADER, self._valid_at):
+                # Stuffing keeps a header out of a real packet: one whole packet is enough.
+                later = self._whole_packet_later(HEADER, self._packet_end)
+                if later:
                     self.resyncs += 1
-                    self._skip(1)
+                    self._skip(later)
                     continue
                 return out
             frame = bytes(buf[:total])
@@ -236,17 +238,19 @@ class Parser(StreamParser):
             self.packets += 1
             out.append(pkt)
 
-    def _valid_at(self, k: int) -> bool:
-        """Tell whether a whole packet with a good CRC starts at ``k`` of the buffer."""
+    def _packet_end(self, k: int) -> int:
+        """Return the end of a whole packet with a good CRC starting at ``k``, else 0."""
         buf = self._buf
         if len(buf) < k + 7:
-            return False
+            return 0
         length = buf[k + 5] | (buf[k + 6] << 8)
         if length < 3 or length > self._max_length or buf[k + 4] == 0xFD:
-            return False
+            return 0
         end = k + 7 + length
-        return (len(buf) >= end
-                and crc16(bytes(buf[k:end - 2])) == (buf[end - 2] | (buf[end - 1] << 8)))
+        if (len(buf) >= end
+                and crc16(bytes(buf[k:end - 2])) == (buf[end - 2] | (buf[end - 1] << 8))):
+            return end
+        return 0
 
 
 def decode_sync_read_params(params: bytes) -> Tuple[int, int, List[int]]:

@@ -197,9 +197,10 @@ class Parser(StreamParser):
                 continue
             total = 4 + length
             if len(buf) < total:
-                if self._whole_packet_later(HEADER, self._valid_at):
+                later = self._whole_packet_later(HEADER, self._packet_end, chain=2)
+                if later:
                     self.resyncs += 1
-                    self._skip(1)
+                    self._skip(later)
                     continue
                 return out
             frame = bytes(buf[:total])
@@ -211,13 +212,15 @@ class Parser(StreamParser):
             self.packets += 1
             out.append(Packet(sid, frame[4], frame[5:-1]))
 
-    def _valid_at(self, k: int) -> bool:
-        """Tell whether a whole packet with a good checksum starts at ``k`` of the buffer."""
+    def _packet_end(self, k: int) -> int:
+        """Return the end of a whole packet with a good checksum starting at ``k``, else 0."""
         buf = self._buf
         if len(buf) < k + 4 or buf[k + 2] == 0xFF or buf[k + 3] < 2:
-            return False
+            return 0
         end = k + 4 + buf[k + 3]
-        return len(buf) >= end and checksum(buf[k + 2:end - 1]) == buf[end - 1]
+        if len(buf) >= end and checksum(buf[k + 2:end - 1]) == buf[end - 1]:
+            return end
+        return 0
 
 
 def packet_bytes(n_params: int) -> int:

@@ -174,17 +174,20 @@ class Debouncer:
     debounced state continuously for ``debounce_s`` seconds; any reading equal to the
     debounced state restarts the wait. ``debounce_s = 0`` passes readings through.
 
-    :attr:`state` is the debounced state, bool (4,) in leg order (read it; it changes only
-    through :meth:`update`). The driver feeds a frame's bit mask (``SwitchFrame.bits``):
-    a reading equal to the state, nearly every one of a 1 kHz stream, is one comparison.
+    :attr:`state` is the debounced state, bool (4,) in leg order (read-only; it changes
+    only through :meth:`update`). The driver feeds a frame's bit mask
+    (``SwitchFrame.bits``): a reading equal to the state, nearly every one of a 1 kHz
+    stream, is one comparison.
     """
 
     def __init__(self, debounce_s: float, initial=(False,) * N_SWITCHES):
         if not (debounce_s >= 0.0 and np.isfinite(debounce_s)):
             raise ValueError(f'debounce must be a finite time >= 0 s, got {debounce_s!r}')
         self.debounce_ns = int(round(debounce_s * 1e9))
-        self.state = np.array(initial, dtype=bool)
-        self._bits = _mask(self.state)
+        self._bits = _mask(initial)
+        self._state = np.array([(self._bits >> i) & 1 for i in range(N_SWITCHES)], dtype=bool)
+        self.state = self._state.view()
+        self.state.flags.writeable = False
         self._since: List[Optional[int]] = [None] * N_SWITCHES
         self._pending = False                   # some entry of _since is set
         self.changes = 0
@@ -221,7 +224,7 @@ class Debouncer:
 
         :returns: True when the debounced state changed.
         """
-        bits = (raw & 0x0F) if type(raw) is int else _mask(raw)
+        bits = raw if type(raw) is int and 0 <= raw <= 0x0F else _mask(raw)
         differ = bits ^ self._bits
         if not differ:
             if self._pending:                   # every switch agrees: no wait goes on
@@ -238,7 +241,7 @@ class Debouncer:
                 since[i] = t_ns
             if t_ns - since[i] >= self.debounce_ns:
                 self._bits ^= 1 << i
-                self.state[i] = not self.state[i]
+                self._state[i] = not self._state[i]
                 since[i] = None
                 self.changes += 1
                 changed = True
@@ -247,10 +250,18 @@ class Debouncer:
 
 
 def _mask(raw) -> int:
-    """4 truthy values in leg order (or an int mask) -> the frame's bit mask."""
+    """
+    Return the frame's bit mask of a reading: an int mask 0..15, or 4 truthy values.
+
+    :raises ValueError: on a bool, an int out of 0..15, or not 4 values.
+    """
+    if isinstance(raw, (bool, np.bool_)):
+        raise ValueError(f'a switch reading is a bit mask or {N_SWITCHES} values, got {raw!r}')
     if isinstance(raw, (int, np.integer)):
-        return int(raw) & 0x0F
-    raw = np.asarray(raw, dtype=bool).reshape(-1)
+        if not 0 <= raw <= 0x0F:
+            raise ValueError(f'a switch bit mask is 0..15, got {raw}')
+        return int(raw)
+    raw = np.asarray(raw, dtype=bool)
     if raw.shape != (N_SWITCHES,):
-        raise ValueError(f'a switch reading needs {N_SWITCHES} values, got {raw.shape[0]}')
+        raise ValueError(f'a switch reading needs {N_SWITCHES} values, got shape {raw.shape}')
     return sum(1 << i for i in range(N_SWITCHES) if raw[i])

@@ -60,23 +60,36 @@ class StreamParser:
             self._skip(start)
         return True
 
-    def _whole_packet_later(self, header: bytes, valid_at) -> bool:
+    def _whole_packet_later(self, header: bytes, packet_end, chain: int = 1) -> int:
         """
-        Tell whether a whole valid packet starts after the packet begun at the buffer's start.
+        Find a whole valid packet after the packet begun at the buffer's start; its offset.
 
         For a parser whose packet at the start is not complete yet: a garbage "header"
         (noise, a packet cut by a reconnect) can declare a length that swallows the real
-        packets behind it until that many bytes have come. A later header from which
-        ``valid_at(k)`` finds a whole packet with a good checksum says the first one is
-        garbage: the parser skips it then, not a bogus length later.
+        packets behind it until that many bytes have come. ``packet_end(k)`` is the end of
+        a whole packet with a good checksum starting at ``k`` (else 0). A later header
+        that starts ``chain`` such packets back to back says the first one is garbage:
+        the parser skips to it then, not a bogus length later. ``chain`` 2 is for a
+        protocol without byte stuffing, whose real packet may hold a valid-looking packet
+        in its params (a second one right after it is not a coincidence). The headers
+        before the offset returned were each tried here, so skipping to it is what skipping
+        one byte at a time would reach, without trying them again.
+
+        :returns: the offset (> 0), or 0 when there is none.
         """
         buf = self._buf
         k = buf.find(header, 1)
         while k >= 0:
-            if valid_at(k):
-                return True
+            end, n = k, 0
+            while n < chain and buf.startswith(header, end):
+                end = packet_end(end)
+                if not end:
+                    break
+                n += 1
+            if n >= chain:
+                return k
             k = buf.find(header, k + 1)
-        return False
+        return 0
 
     def feed(self, data: bytes) -> List:
         """Consume ``data``; return the packets it completed (possibly none)."""

@@ -9,7 +9,6 @@ user (and ``tools/thread_cpu.py``) sees which of them uses the CPU: ``imu-rx``,
 Linux only (``prctl(PR_SET_NAME)``, 15 bytes); elsewhere it does nothing. No ROS here.
 """
 import ctypes
-import ctypes.util
 import sys
 import threading
 from typing import Optional
@@ -28,9 +27,8 @@ def _load_prctl():
             _prctl = False
             if sys.platform.startswith('linux'):
                 try:
-                    libc = ctypes.CDLL(ctypes.util.find_library('c') or 'libc.so.6',
-                                       use_errno=True)
-                    _prctl = libc.prctl
+                    # the process's own symbols: libc is loaded (no ldconfig subprocess)
+                    _prctl = ctypes.CDLL(None, use_errno=True).prctl
                 except (OSError, AttributeError):
                     pass
         return _prctl
@@ -40,10 +38,11 @@ def os_thread_name(name: str) -> str:
     """
     Return the name the kernel keeps for a thread called ``name``.
 
-    ``_driver`` is dropped (``servo_bus_driver-bus`` and ``servo_bus_driver-rx`` would
-    both be ``servo_bus_drive``), then the first 15 bytes kept.
+    A ``_driver`` before the ``-suffix`` is dropped (``servo_bus_driver-bus`` and
+    ``servo_bus_driver-rx`` would both be ``servo_bus_drive``), then the first 15 bytes
+    kept.
     """
-    raw = name.replace('_driver', '').encode('utf-8', 'replace')[:OS_NAME_BYTES]
+    raw = name.replace('_driver-', '-').encode('utf-8', 'replace')[:OS_NAME_BYTES]
     return raw.decode('utf-8', 'ignore')
 
 
@@ -53,8 +52,11 @@ def name_os_thread(name: Optional[str] = None) -> bool:
 
     :returns: True if the kernel took it; False where it cannot (not Linux, no libc).
     """
-    prctl = _load_prctl()
-    if not prctl:
+    try:                        # a name is a convenience: never fail the thread over it
+        prctl = _load_prctl()
+        if not prctl:
+            return False
+        raw = os_thread_name(threading.current_thread().name if name is None else name)
+        return prctl(_PR_SET_NAME, ctypes.c_char_p(raw.encode('utf-8')), 0, 0, 0) == 0
+    except Exception:  # noqa: BLE001
         return False
-    raw = os_thread_name(threading.current_thread().name if name is None else name)
-    return prctl(_PR_SET_NAME, ctypes.c_char_p(raw.encode('utf-8')), 0, 0, 0) == 0
