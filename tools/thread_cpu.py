@@ -5,8 +5,9 @@ CPU time and wake-ups of each thread of a running process, from ``/proc``.
 
 Reads ``/proc/PID/task/*/stat`` (utime + stime) and ``status`` (voluntary context
 switches) at the start and the end of the window and prints, per thread, its % of one
-core and its voluntary switches a second (each wait for a read, a lock, the GIL or a
-timer counts one), largest first. The drivers' and the recorder's threads carry their
+core (of it, in the kernel: system calls, futex waits and wakes of locks and the GIL) and
+its voluntary switches a second (each wait for a read, a lock, the GIL or a timer counts
+one), largest first. The drivers' and the recorder's threads carry their
 names (``imu-rx``, ``servo_bus-bus``, ``mcap_writer``, ``sim-imu``: hw/threads.py);
 rclpy's, DDS's and the main thread show as ``python`` or their own names, the main
 thread marked. For a hardware run:
@@ -27,7 +28,7 @@ import time
 
 
 def snapshot(pid: int) -> dict:
-    """Return {tid: (name, cpu ticks, voluntary switches)} of every thread of ``pid`` now."""
+    """Return {tid: (name, user ticks, system ticks, voluntary switches)} of ``pid``'s threads."""
     out = {}
     base = f'/proc/{pid}/task'
     for tid in os.listdir(base):
@@ -41,7 +42,7 @@ def snapshot(pid: int) -> dict:
                 for line in f:
                     if line.startswith('voluntary_ctxt_switches:'):
                         switches = int(line.split()[1])
-            out[int(tid)] = (name, int(fields[11]) + int(fields[12]), switches)
+            out[int(tid)] = (name, int(fields[11]), int(fields[12]), switches)
         except (OSError, IndexError, ValueError):
             continue                      # the thread ended meanwhile
     return out
@@ -62,15 +63,18 @@ def main(argv=None) -> int:
         return 1
     dt = t1 - t0
     rows = []
-    for tid, (name, cpu, sw) in b.items():
-        _, cpu0, sw0 = a.get(tid, (name, 0, 0))      # born in the window: all of it
+    for tid, (name, user, system, sw) in b.items():
+        _, user0, system0, sw0 = a.get(tid, (name, 0, 0, 0))  # born in the window: all
         label = f'{name} (main)' if tid == args.pid else name
-        rows.append((100.0 * (cpu - cpu0) / hz / dt, (sw - sw0) / dt, label, tid))
+        k = 100.0 / hz / dt
+        rows.append(((user - user0 + system - system0) * k, (system - system0) * k,
+                     (sw - sw0) / dt, label, tid))
     rows.sort(reverse=True)
-    print(f'pid {args.pid}, {dt:.1f} s: {sum(r[0] for r in rows):.1f} % of one core')
-    for pct, sw, label, tid in rows:
+    print(f'pid {args.pid}, {dt:.1f} s: {sum(r[0] for r in rows):.1f} % of one core '
+          f'({sum(r[1] for r in rows):.1f} % in the kernel)')
+    for pct, kernel, sw, label, tid in rows:
         if pct >= 0.05 or sw >= 1:
-            print(f'  {pct:5.1f} %  {sw:7.0f} switches/s  {label} [{tid}]')
+            print(f'  {pct:5.1f} % ({kernel:4.1f} kernel)  {sw:7.0f} switches/s  {label} [{tid}]')
     return 0
 
 
