@@ -576,6 +576,29 @@ def test_a_real_feetech_packet_holding_a_packet_in_its_params_is_not_split():
         assert p.feed(raw[:k]) + p.feed(raw[k:]) == whole, k
 
 
+_PARAM_BYTES = st.one_of(st.sampled_from([0xFF, 0xFD, 0x00]), st.integers(0, 255))
+
+
+@pytest.mark.parametrize('proto', [dxl, feetech], ids=['dynamixel', 'feetech'])
+@settings(max_examples=200, deadline=None)
+@given(packets=st.lists(st.tuples(st.sampled_from([1, 2, 3, 0xFE]), st.booleans(),
+                                  st.lists(_PARAM_BYTES, max_size=40).map(bytes)),
+                        min_size=1, max_size=4),
+       chunks=st.lists(st.integers(1, 12), min_size=1, max_size=40))
+def test_packets_come_out_the_same_whatever_the_reads(proto, packets, chunks):
+    # params heavy in FF / FD / 00 (headers, stuffing) fed in reads of any size: the same
+    # packets as the stream read whole (a resync must never split a real packet)
+    stream = b''.join(proto.encode_status(sid, 0, params) if status
+                      else proto.encode(sid, 3, params) for sid, status, params in packets)
+    whole = proto.Parser().feed(stream)
+    p, got, i, k = proto.Parser(), [], 0, 0
+    while i < len(stream):
+        n = chunks[k % len(chunks)]
+        got += p.feed(stream[i:i + n])
+        i, k = i + n, k + 1
+    assert got == whole and len(whole) == len(packets)
+
+
 def test_parsers_ignore_non_bytes():
     for make in PARSERS:
         assert make().feed(None) == []

@@ -64,7 +64,7 @@ def encode(seq: int, switches) -> bytes:
     if isinstance(switches, (int, np.integer)):
         bits = int(switches) & 0x0F
     else:
-        bits = sum(1 << i for i, s in enumerate(list(switches)[:N_SWITCHES]) if s)
+        bits = _mask(switches)
     body = bytes([seq & 0xFF, bits])
     return HEADER + body + bytes([crc8(body)])
 
@@ -93,7 +93,7 @@ class SwitchFrame:
 
     @property
     def pressed(self) -> np.ndarray:
-        return np.array([(self.bits >> i) & 1 for i in range(N_SWITCHES)], dtype=bool)
+        return _pressed(self.bits)
 
 
 class Parser(StreamParser):
@@ -174,10 +174,10 @@ class Debouncer:
     debounced state continuously for ``debounce_s`` seconds; any reading equal to the
     debounced state restarts the wait. ``debounce_s = 0`` passes readings through.
 
-    :attr:`state` is the debounced state, bool (4,) in leg order (read-only; it changes
-    only through :meth:`update`). The driver feeds a frame's bit mask
-    (``SwitchFrame.bits``): a reading equal to the state, nearly every one of a 1 kHz
-    stream, is one comparison.
+    The state is kept as a frame's bit mask; :attr:`state` gives it as bool (4,) in leg
+    order (read-only; it changes only through :meth:`update`). The driver feeds a frame's
+    bit mask (``SwitchFrame.bits``): a reading equal to the state, nearly every one of a
+    1 kHz stream, is one comparison.
     """
 
     def __init__(self, debounce_s: float, initial=(False,) * N_SWITCHES):
@@ -185,12 +185,16 @@ class Debouncer:
             raise ValueError(f'debounce must be a finite time >= 0 s, got {debounce_s!r}')
         self.debounce_ns = int(round(debounce_s * 1e9))
         self._bits = _mask(initial)
-        self._state = np.array([(self._bits >> i) & 1 for i in range(N_SWITCHES)], dtype=bool)
-        self.state = self._state.view()
-        self.state.flags.writeable = False
         self._since: List[Optional[int]] = [None] * N_SWITCHES
         self._pending = False                   # some entry of _since is set
         self.changes = 0
+
+    @property
+    def state(self) -> np.ndarray:
+        """Return the debounced state, bool (4,) in leg order (a read-only array)."""
+        out = _pressed(self._bits)
+        out.flags.writeable = False
+        return out
 
     def next_change_ns(self) -> Optional[int]:
         """Return the earliest time a pending change can complete, or None."""
@@ -241,12 +245,16 @@ class Debouncer:
                 since[i] = t_ns
             if t_ns - since[i] >= self.debounce_ns:
                 self._bits ^= 1 << i
-                self._state[i] = not self._state[i]
                 since[i] = None
                 self.changes += 1
                 changed = True
         self._pending = any(t is not None for t in since)
         return changed
+
+
+def _pressed(bits: int) -> np.ndarray:
+    """Return a frame's bit mask as bool (4,) in leg order."""
+    return np.array([(bits >> i) & 1 for i in range(N_SWITCHES)], dtype=bool)
 
 
 def _mask(raw) -> int:
