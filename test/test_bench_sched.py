@@ -2,7 +2,9 @@
 import json
 import signal
 import subprocess
+import os
 import sys
+import threading
 import time
 
 from trampoline_quadruped.cli import bench, bench_sched
@@ -53,7 +55,7 @@ def test_sampling_wakes_on_absolute_deadlines_and_skips_those_a_stall_passed(mon
     assert late_ms[:3] == [0.0, 0.0, 12.5] and set(late_ms[3:]) == {0.0}
     deadlines = [round((d - 1000.0) * 1e3, 3) for d, _ in wakes]
     assert deadlines == [1.0, 2.0, 3.0] + [float(k) for k in range(16, 21)]
-    stop = bench_sched.threading.Event()
+    stop = threading.Event()
     stop.set()
     assert bench_sched.sample(10.0, 1e-3, stop) == []     # a set stop: nothing sampled
 
@@ -82,6 +84,45 @@ def test_the_probe_ends_on_sigint_and_still_writes_its_result(tmp_path):
     bad = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
                           '--seconds', '0'], capture_output=True, text=True)
     assert bad.returncode == 2 and 'must be > 0' in bad.stderr
+
+
+def test_each_cpu_is_probed_by_a_process_pinned_to_it():
+    cpus = sorted(os.sched_getaffinity(0))
+    r = bench_sched.probe(0.2, 1e-3)
+    assert sorted(int(c) for c in r['cpus']) == cpus
+    for c in r['cpus'].values():
+        assert c['pinned'] and c['wakeups'] > 100 and c['policy'] == 'other'
+    assert r['wakeups'] == sum(c['wakeups'] for c in r['cpus'].values())
+    assert all(len(g) == 3 and g[2] in cpus for g in r['gaps'])
+    # a set stop ends every probe at once; no CPU to pin to: one thread of this process
+    stop = bench_sched.stop_event()
+    stop.set()
+    t0 = time.monotonic()
+    assert bench_sched.probe(30.0, 1e-3, stop=stop)['wakeups'] == 0
+    assert time.monotonic() - t0 < 10.0
+    alone = bench_sched.probe(0.05, 1e-3, cpus=[])
+    assert alone['cpus'] is None and alone['wakeups'] > 10
+
+
+def test_the_cpus_are_pooled_and_a_stall_of_both_is_not_counted_twice():
+    L = 10_000_000_000
+    quiet = _wakes({})
+    stall = _wakes({500: 20.0})                    # 20 ms late at 0.5 s
+    both = bench_sched.merge({0: ('fifo 50', True, stall), 1: ('fifo 50', True, stall)}, 1e-3)
+    one = bench_sched.merge({0: ('fifo 50', True, quiet), 1: ('fifo 50', True, stall)}, 1e-3)
+    assert one['wakeups'] == 2000 and one['over_5ms'] == 1 and one['policy'] == 'fifo 50'
+    assert [g[2] for g in one['gaps']] == [1] and one['cpus']['0']['over_5ms'] == 0
+    assert one['cpus']['1']['max_ms'] == 20.0 and 'gaps' not in one['cpus']['1']
+    assert both['over_5ms'] == 2 and both['lost_ms_max_window'] == 20.0   # the worst CPU's
+    end = both['gaps'][0][0]
+    assert bench_sched.machine_stall_near(both, end, 30.0) == 20.0          # not 40
+    assert bench_sched.machine_stall_near(one, end, 30.0) == 20.0
+    assert bench_sched.machine_stall_near(one, end + L, 30.0) == 0.0
+    assert bench_sched.after_stall(one, [end + 50_000_000, end + 200_000_000]) == 1
+    mixed = bench_sched.merge({0: ('fifo 50', True, quiet), 1: ('other (refused)', True, [])},
+                              1e-3)
+    assert mixed['policy'] == 'fifo 50; other (refused)' and mixed['cpus']['1']['wakeups'] == 0
+    assert bench_sched.merge({0: ('other', False, [])}, 1e-3)['cpus'] == {}
 
 
 def test_a_latch_is_the_machines_when_the_probe_was_held_off_too():

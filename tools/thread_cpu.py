@@ -4,10 +4,12 @@ CPU time and wake-ups of each thread of a running process, from ``/proc``.
     .venv/bin/python tools/thread_cpu.py PID [--seconds 14]
 
 Reads ``/proc/PID/task/*/stat`` (utime + stime) and ``status`` (voluntary context
-switches) at the start and the end of the window and prints, per thread, its % of one
-core (of it, in the kernel: system calls, futex waits and wakes of locks and the GIL) and
-its voluntary switches a second (each wait for a read, a lock, the GIL or a timer counts
-one), largest first. The drivers' and the recorder's threads carry their
+switches) and ``schedstat`` (time spent ready on a run queue) at the start and the end of
+the window and prints, per thread, its % of one core (of it, in the kernel: system calls,
+futex waits and wakes of locks and the GIL), its voluntary switches a second (each wait
+for a read, a lock, the GIL or a timer counts one) and how long it waited, ready, for a
+core: on average per time it was put on one (``ready wait``, the scheduler's delay, not
+the GIL's: a thread waiting for the GIL sleeps on a futex), largest CPU first. The drivers' and the recorder's threads carry their
 names (``imu-rx``, ``servo_bus-bus``, ``mcap_writer``, ``sim-imu``: hw/threads.py);
 rclpy's, DDS's and the main thread show as ``python`` or their own names, the main
 thread marked. For a hardware run:
@@ -28,7 +30,10 @@ import time
 
 
 def snapshot(pid: int) -> dict:
-    """Return {tid: (name, user ticks, system ticks, voluntary switches)} of ``pid``'s threads."""
+    """
+    Return {tid: (name, user ticks, system ticks, voluntary switches, ready wait ns,
+    runs)} of ``pid``'s threads (the last two 0 where the kernel keeps no schedstat).
+    """
     out = {}
     base = f'/proc/{pid}/task'
     for tid in os.listdir(base):
@@ -42,7 +47,13 @@ def snapshot(pid: int) -> dict:
                 for line in f:
                     if line.startswith('voluntary_ctxt_switches:'):
                         switches = int(line.split()[1])
-            out[int(tid)] = (name, int(fields[11]), int(fields[12]), switches)
+            wait_ns = runs = 0
+            try:
+                with open(f'{base}/{tid}/schedstat') as f:
+                    _, wait_ns, runs = (int(v) for v in f.read().split()[:3])
+            except (OSError, ValueError):
+                pass
+            out[int(tid)] = (name, int(fields[11]), int(fields[12]), switches, wait_ns, runs)
         except (OSError, IndexError, ValueError):
             continue                      # the thread ended meanwhile
     return out
@@ -63,18 +74,22 @@ def main(argv=None) -> int:
         return 1
     dt = t1 - t0
     rows = []
-    for tid, (name, user, system, sw) in b.items():
-        _, user0, system0, sw0 = a.get(tid, (name, 0, 0, 0))  # born in the window: all
+    for tid, (name, user, system, sw, wait, runs) in b.items():
+        # born in the window: all of it counts
+        _, user0, system0, sw0, wait0, runs0 = a.get(tid, (name, 0, 0, 0, 0, 0))
         label = f'{name} (main)' if tid == args.pid else name
         k = 100.0 / hz / dt
+        per_run_us = (wait - wait0) / (runs - runs0) * 1e-3 if runs > runs0 else 0.0
         rows.append(((user - user0 + system - system0) * k, (system - system0) * k,
-                     (sw - sw0) / dt, label, tid))
+                     (sw - sw0) / dt, per_run_us, (wait - wait0) * 1e-7 / dt, label, tid))
     rows.sort(reverse=True)
     print(f'pid {args.pid}, {dt:.1f} s: {sum(r[0] for r in rows):.1f} % of one core '
-          f'({sum(r[1] for r in rows):.1f} % in the kernel)')
-    for pct, kernel, sw, label, tid in rows:
+          f'({sum(r[1] for r in rows):.1f} % in the kernel), ready but waiting for a core '
+          f'{sum(r[4] for r in rows):.1f} % of the window summed over the threads')
+    for pct, kernel, sw, per_run, _, label, tid in rows:
         if pct >= 0.05 or sw >= 1:
-            print(f'  {pct:5.1f} % ({kernel:4.1f} kernel)  {sw:7.0f} switches/s  {label} [{tid}]')
+            print(f'  {pct:5.1f} % ({kernel:4.1f} kernel)  {sw:7.0f} switches/s  '
+                  f'ready wait {per_run:6.1f} us  {label} [{tid}]')
     return 0
 
 

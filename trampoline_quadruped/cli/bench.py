@@ -465,8 +465,9 @@ def latch_cause(result: dict, sim_stats: Optional[dict],
 
     A stale-input latch ("imu stale (39 ms > 30 ms)") at monotonic time L says nothing
     reached the mux for that long. When the scheduling-latency probe (``machine``, a
-    SCHED_FIFO thread beside the run: :mod:`.bench_sched`) was itself held off the cores
-    for at least half that age just before L, no process could run: the machine's. Else,
+    SCHED_FIFO process pinned to each CPU beside the run: :mod:`.bench_sched`) was itself
+    held off one CPU for at least half that age just before L, nothing on that CPU could
+    run: the machine's. Else,
     when the simulated device itself sent nothing for at least half that time, ending in
     the last 50 ms before L (its own tick gap: its Python thread waited for a core or the
     GIL), the stall was the simulator's: a real IMU or foot-switch board streams on its own
@@ -485,7 +486,7 @@ def latch_cause(result: dict, sim_stats: Optional[dict],
     if since and age is not None and machine:
         lost = machine_stall_near(machine, since, age)
         if lost >= 0.5 * age:
-            return {'latch_cause': f'machine: a SCHED_FIFO probe was held off the cores for '
+            return {'latch_cause': f'machine: a SCHED_FIFO probe was held off a CPU for '
                                    f'{lost:.0f} ms of the {age:.0f} ms before it',
                     'latches_graph': 0, 'machine_lost_ms_near_latch': lost,
                     'simulator_gaps_near_latch': near}
@@ -927,10 +928,15 @@ def _sched_line(d: dict) -> str:
     """One line of the scheduling-latency probe's figures."""
     if not d.get('wakeups'):
         return f"{d.get('policy')}: no wake-up recorded"
-    return (f"{d.get('policy')}, {d.get('period_ms')} ms period: late p50 {d.get('p50_ms')} / "
-            f"p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms, {d.get('over_5ms')} wake-ups "
-            f"over 5 ms ({d.get('over_5ms_per_min')}/min), at most "
-            f"{d.get('lost_ms_max_window')} ms lost in {d.get('window_ms'):g} ms")
+    cpus = d.get('cpus')
+    where = (f"one process pinned to each of {len(cpus)} CPUs (max "
+             + ' / '.join(f"{c.get('max_ms')}" for _, c in sorted(cpus.items(), key=lambda kv:
+                                                                     int(kv[0])))
+             + ' ms), pooled: ') if cpus else ''
+    return (f"{d.get('policy')}, {d.get('period_ms')} ms period, {where}late p50 "
+            f"{d.get('p50_ms')} / p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms, "
+            f"{d.get('over_5ms')} wake-ups over 5 ms ({d.get('over_5ms_per_min')}/min), at most "
+            f"{d.get('lost_ms_max_window')} ms lost in {d.get('window_ms'):g} ms on one CPU")
 
 
 def _latch_cell(d: dict) -> str:

@@ -6,25 +6,34 @@ The machine's own scheduling latency, the floor under every timing figure of the
 
 (Ctrl-C or SIGTERM ends it early and still writes the result.)
 
-A cyclictest-like probe in a process of its own: one thread wakes on absolute deadlines
-every ``--period-ms`` and records how late each wake-up came (``time.monotonic()``
-against the deadline). With ``--priority N`` it asks for ``SCHED_FIFO`` N first, so that
-no ordinary process on the machine can delay it: what it still misses is the kernel's or
-the hypervisor's, not the load's. When the OS refuses, it runs at the normal policy and
-says so (``policy``). It does no work between wake-ups, so a late wake-up is time the
-machine did not give a ready thread; a 5 ms control loop cannot be held tighter than
-this. The bench runs it alone (the machine's floor) and beside each hardware run (to tell
-a latch that the machine caused: :func:`machine_stall_near`).
+A cyclictest-like probe: on each CPU this process may use, a process of its own pinned
+to that CPU wakes on absolute deadlines every ``--period-ms`` and records how late each
+wake-up came (``time.monotonic()`` against the deadline). With ``--priority N`` each asks
+for ``SCHED_FIFO`` N first, so that no ordinary process on the machine can delay it: what
+it still misses is the kernel's or the hypervisor's, not the load's. When the OS refuses,
+it runs at the normal policy and says so (``policy``). It does no work between wake-ups,
+so a late wake-up is time the machine did not give a ready thread on that CPU; a 5 ms
+control loop cannot be held tighter than this.
+
+One probe per CPU, because a virtual machine's CPUs stall one at a time: the host runs
+each on its own schedule, and a thread on a stalled CPU waits while the other CPU runs
+on. One unpinned thread sees only the CPU it happens to sleep on. The figures are pooled
+over the CPUs (``wakeups``, ``over_*`` and the percentiles over all wake-ups;
+``lost_ms_max_window`` of the worst CPU), each CPU's own under ``cpus``, and every listed
+late wake-up carries its CPU. Where pinning is not possible (no CPU affinity on this OS),
+one unpinned thread samples, and ``cpus`` is null. The bench runs it alone (the
+machine's floor) and beside each hardware run (to tell a latch that the machine caused:
+:func:`machine_stall_near`).
 """
 import argparse
 import bisect
 import json
+import multiprocessing
 import os
 import signal
 import sys
-import threading
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from ..ros.realtime import PRIORITY_MAX, PRIORITY_MIN
 
@@ -49,10 +58,9 @@ def set_fifo(priority: Optional[int]) -> str:
         return f'other (SCHED_FIFO {priority} refused: {exc})'
 
 
-def sample(seconds: float, period_s: float,
-           stop: Optional[threading.Event] = None) -> List[tuple]:
+def sample(seconds: float, period_s: float, stop=None) -> List[tuple]:
     """
-    Wake every ``period_s`` for ``seconds`` (or until ``stop`` is set).
+    Wake every ``period_s`` for ``seconds`` (or until ``stop``, an event, is set).
 
     :returns: (deadline s, lateness s) per wake-up.
     """
@@ -115,20 +123,112 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
             'gaps': listed[:MAX_GAPS]}
 
 
+def _probe_cpu(cpu: int, seconds: float, period_s: float, priority: Optional[int],
+               stop, conn) -> None:
+    """A forked probe: pin to ``cpu``, ask for the policy, sample, send the result back."""
+    _die_with_parent()
+    try:
+        os.sched_setaffinity(0, {cpu})
+        pinned = os.sched_getaffinity(0) == {cpu}
+    except OSError:
+        pinned = False
+    policy = set_fifo(priority)
+    conn.send((policy, pinned, sample(seconds, period_s, stop)))
+    conn.close()
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to kill this process when its parent dies (Linux; else nothing)."""
+    parent = os.getppid()
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        return
+    if os.getppid() != parent:            # the parent died before the request
+        os._exit(1)
+
+
+def probe(seconds: float, period_s: float, priority: Optional[int] = None,
+          cpus: Optional[Sequence[int]] = None, stop=None) -> Dict:
+    """
+    Sample every CPU of ``cpus`` (default: this process's affinity) in a process pinned to it.
+
+    ``stop`` must be a ``multiprocessing`` event of the fork context (:func:`stop_event`)
+    to reach the probes. Without CPU affinity (or with no CPU given) one unpinned thread
+    of this process samples. Returns :func:`merge` of the CPUs' samples.
+    """
+    if cpus is None:
+        cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else []
+    if not cpus or not hasattr(os, 'sched_setaffinity'):
+        policy = set_fifo(priority)
+        out = summarise(sample(seconds, period_s, stop), period_s, policy)
+        out['cpus'] = None
+        return out
+    ctx = multiprocessing.get_context('fork')
+    runs = []
+    for cpu in cpus:
+        recv, send = ctx.Pipe(duplex=False)
+        proc = ctx.Process(target=_probe_cpu, args=(cpu, seconds, period_s, priority, stop,
+                                                    send), daemon=True)
+        proc.start()
+        send.close()
+        runs.append((cpu, proc, recv))
+    per_cpu = {}
+    for cpu, proc, recv in runs:
+        try:
+            per_cpu[cpu] = recv.recv()
+        except EOFError:                  # the probe died before it could send
+            per_cpu[cpu] = (f'other (the probe of CPU {cpu} ended with exit '
+                            f'{proc.exitcode})', False, [])
+        proc.join(5.0)
+    return merge(per_cpu, period_s)
+
+
+def stop_event():
+    """An event that ends :func:`probe`'s processes as well as its caller's loop."""
+    return multiprocessing.get_context('fork').Event()
+
+
+def merge(per_cpu: Dict[int, Tuple[str, bool, List[tuple]]], period_s: float) -> Dict:
+    """
+    Pool the CPUs' (policy, pinned, wake-ups) into one result (see the module's docstring).
+    """
+    pooled = sorted(w for _, _, wakes in per_cpu.values() for w in wakes)
+    policies = sorted({policy for policy, _, _ in per_cpu.values()})
+    out = summarise(pooled, period_s, '; '.join(policies))
+    if not pooled:
+        out['cpus'] = {}
+        return out
+    cpus, gaps = {}, []
+    for cpu, (policy, pinned, wakes) in sorted(per_cpu.items()):
+        one = summarise(wakes, period_s, policy)
+        gaps += [[end, late, cpu] for end, late in one.pop('gaps', [])]
+        one['pinned'] = pinned
+        cpus[str(cpu)] = one
+    out['lost_ms_max_window'] = max(c.get('lost_ms_max_window', 0.0) for c in cpus.values())
+    out['gaps'] = sorted(gaps)[:MAX_GAPS]
+    out['cpus'] = cpus
+    return out
+
+
 def machine_stall_near(probe: Optional[Dict], since_ns: int, age_ms: float) -> float:
     """
     Return the lateness (ms) the probe saw in the ``age_ms`` before ``since_ns`` (+5 ms).
 
-    Sums the listed wake-ups (later than ``LIST_MS``): the time the machine held a ready
-    SCHED_FIFO thread off every core while the input went stale.
+    Sums the listed wake-ups (later than ``LIST_MS``) of each CPU and returns the worst
+    CPU's sum: the time the machine held a ready SCHED_FIFO thread off that CPU while the
+    input went stale (two CPUs stalled together are not counted twice).
     """
     if not probe or not probe.get('gaps'):
         return 0.0
-    gaps = probe['gaps']
-    ends = [g[0] for g in gaps]
-    lo = bisect.bisect_left(ends, since_ns - age_ms * 1e6)
-    hi = bisect.bisect_right(ends, since_ns + 5e6)
-    return round(sum(min(g[1], age_ms) for g in gaps[lo:hi]), 1)
+    lo_ns, hi_ns = since_ns - age_ms * 1e6, since_ns + 5e6
+    lost: Dict[int, float] = {}
+    for gap in probe['gaps']:
+        if lo_ns <= gap[0] <= hi_ns:
+            cpu = gap[2] if len(gap) > 2 else -1
+            lost[cpu] = lost.get(cpu, 0.0) + min(gap[1], age_ms)
+    return round(max(lost.values(), default=0.0), 1)
 
 
 def after_stall(probe: Optional[Dict], times_ns: Sequence[int],
@@ -136,15 +236,15 @@ def after_stall(probe: Optional[Dict], times_ns: Sequence[int],
     """
     Count the ``times_ns`` that fall in a probe stall or within ``window_ms`` after it.
 
-    A stall is a wake-up later than a tick (``TICK_MS``): from its deadline (the wake-up
+    A stall is a wake-up later than a tick (``TICK_MS``) on any CPU: from its deadline (the wake-up
     time less its lateness) to ``window_ms`` after the wake-up (what queued up meanwhile takes
     that long to work off). None without the probe's result.
     """
     if probe is None or 'gaps' not in probe:
         return None
     merged: List[List[float]] = []          # the stalls' spans, overlapping ones joined
-    for lo, hi in sorted((end - lt * 1e6, end + window_ms * 1e6) for end, lt in probe['gaps']
-                         if lt > TICK_MS):
+    for lo, hi in sorted((g[0] - g[1] * 1e6, g[0] + window_ms * 1e6) for g in probe['gaps']
+                         if g[1] > TICK_MS):
         if merged and lo <= merged[-1][1]:
             merged[-1][1] = max(merged[-1][1], hi)
         else:
@@ -173,13 +273,13 @@ def main(argv=None) -> int:
     if a.priority is not None and not PRIORITY_MIN <= a.priority <= PRIORITY_MAX:
         print(f'bench_sched: --priority must be {PRIORITY_MIN}-{PRIORITY_MAX}', file=sys.stderr)
         return 2
-    # SIGINT / SIGTERM end the sampling early; the result is still written
-    stop = threading.Event()
+    # SIGINT / SIGTERM (to this process or its group) end the sampling early; the result
+    # is still written. The forked probes inherit the handler and share the event.
+    stop = stop_event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    policy = set_fifo(a.priority)
     period = a.period_ms * 1e-3
-    out = summarise(sample(a.seconds, period, stop), period, policy)
+    out = probe(a.seconds, period, a.priority, stop=stop)
     text = json.dumps(out)
     if a.json:
         with open(a.json, 'w') as f:
