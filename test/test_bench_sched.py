@@ -1,8 +1,8 @@
 """The machine's scheduling-latency probe (cli/bench_sched.py) and what the bench does with it."""
 import json
+import os
 import signal
 import subprocess
-import os
 import sys
 import threading
 import time

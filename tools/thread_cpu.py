@@ -9,10 +9,10 @@ the window and prints, per thread, its % of one core (of it, in the kernel: syst
 futex waits and wakes of locks and the GIL), its voluntary switches a second (each wait
 for a read, a lock, the GIL or a timer counts one) and how long it waited, ready, for a
 core: on average per time it was put on one (``ready wait``, the scheduler's delay, not
-the GIL's: a thread waiting for the GIL sleeps on a futex), largest CPU first. The drivers' and the recorder's threads carry their
-names (``imu-rx``, ``servo_bus-bus``, ``mcap_writer``, ``sim-imu``: hw/threads.py);
-rclpy's, DDS's and the main thread show as ``python`` or their own names, the main
-thread marked. For a hardware run:
+the GIL's: a thread waiting for the GIL sleeps on a futex), largest CPU first. The
+drivers' and the recorder's threads carry their names (``imu-rx``, ``servo_bus-bus``,
+``mcap_writer``, ``sim-imu``: hw/threads.py); rclpy's, DDS's and the main thread show as
+``python`` or their own names, the main thread marked. For a hardware run:
 
     .venv/bin/python -m trampoline_quadruped.hw.simulators --ports-yaml PORTS &
     .venv/bin/trampoline run --mode hardware --params config/hardware.yaml \
