@@ -200,3 +200,6 @@ def test_the_probe_lines_say_when_nothing_was_recorded():
     assert 'no wake-up recorded' in bench.markdown(r)
     full = bench_sched.summarise(_wakes({100: 12.0}), 1e-3, 'fifo 50')
     assert '1 wake-ups over 5 ms' in bench._sched_line(full)
+    two = bench_sched.merge({0: ('fifo 50', True, _wakes({})),
+                             1: ('fifo 50', True, _wakes({100: 12.0}))}, 1e-3)
+    assert 'pinned to each of 2 CPUs (max 0.05 / 12.0 ms)' in bench._sched_line(two)

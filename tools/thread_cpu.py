@@ -31,8 +31,10 @@ import time
 
 def snapshot(pid: int) -> dict:
     """
-    Return {tid: (name, user ticks, system ticks, voluntary switches, ready wait ns,
-    runs)} of ``pid``'s threads (the last two 0 where the kernel keeps no schedstat).
+    Return {tid: (name, user, system ticks, voluntary switches, ready wait ns, runs)}.
+
+    One entry per thread of ``pid``; the last two are 0 where the kernel keeps no
+    schedstat.
     """
     out = {}
     base = f'/proc/{pid}/task'

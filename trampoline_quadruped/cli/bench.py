@@ -929,10 +929,11 @@ def _sched_line(d: dict) -> str:
     if not d.get('wakeups'):
         return f"{d.get('policy')}: no wake-up recorded"
     cpus = d.get('cpus')
-    where = (f"one process pinned to each of {len(cpus)} CPUs (max "
-             + ' / '.join(f"{c.get('max_ms')}" for _, c in sorted(cpus.items(), key=lambda kv:
-                                                                     int(kv[0])))
-             + ' ms), pooled: ') if cpus else ''
+    where = ''
+    if cpus:
+        maxima = ' / '.join(str(c.get('max_ms')) for _, c in
+                            sorted(cpus.items(), key=lambda kv: int(kv[0])))
+        where = f'one process pinned to each of {len(cpus)} CPUs (max {maxima} ms), pooled: '
     return (f"{d.get('policy')}, {d.get('period_ms')} ms period, {where}late p50 "
             f"{d.get('p50_ms')} / p99 {d.get('p99_ms')} / max {d.get('max_ms')} ms, "
             f"{d.get('over_5ms')} wake-ups over 5 ms ({d.get('over_5ms_per_min')}/min), at most "

@@ -125,7 +125,7 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
 
 def _probe_cpu(cpu: int, seconds: float, period_s: float, priority: Optional[int],
                stop, conn) -> None:
-    """A forked probe: pin to ``cpu``, ask for the policy, sample, send the result back."""
+    """In a forked probe: pin to ``cpu``, ask for the policy, sample, send the result back."""
     _die_with_parent()
     try:
         os.sched_setaffinity(0, {cpu})
@@ -186,14 +186,12 @@ def probe(seconds: float, period_s: float, priority: Optional[int] = None,
 
 
 def stop_event():
-    """An event that ends :func:`probe`'s processes as well as its caller's loop."""
+    """Return an event that ends :func:`probe`'s processes as well as its caller's loop."""
     return multiprocessing.get_context('fork').Event()
 
 
 def merge(per_cpu: Dict[int, Tuple[str, bool, List[tuple]]], period_s: float) -> Dict:
-    """
-    Pool the CPUs' (policy, pinned, wake-ups) into one result (see the module's docstring).
-    """
+    """Pool the CPUs' (policy, pinned, wake-ups) into one result (the module's docstring)."""
     pooled = sorted(w for _, _, wakes in per_cpu.values() for w in wakes)
     policies = sorted({policy for policy, _, _ in per_cpu.values()})
     out = summarise(pooled, period_s, '; '.join(policies))
