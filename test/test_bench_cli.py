@@ -73,6 +73,36 @@ def test_baseline_latency_is_measured(tmp_path):
     out = bench._latency('baseline', 'one', 1.0, tmp_path, bench.Progress(1))
     assert out['sent'] > 100 and out['received'] == out['sent']
     assert 0.0 < out['p50_ms'] <= out['p99_ms'] <= out['max_ms']
+    # the probe ran beside it on every CPU, and the worst sample is placed
+    assert out['machine']['wakeups'] > 100 and out['machine']['cpus']
+    assert 0.0 <= out['max_at_s'] <= 1.5 and out['source_max_gap_ms'] > 0.0
+    assert out['machine_lost_ms_at_max'] is not None
+    assert 'node_processes_cpu_pct' not in out            # the probe is not a node
+
+
+def test_the_worst_sample_is_put_down_to_the_source_or_the_machine():
+    ms = 1_000_000
+    wall0 = 1_700_000_000_000 * ms
+    sent = {wall0 + k * 5 * ms: 0 for k in range(10)}
+    stamps = list(sent)
+    del sent[stamps[4]], sent[stamps[5]]               # the source stopped for 15 ms
+    latency = {s: 1 * ms for s in sent}
+    latency[stamps[6]] = 9 * ms                        # and what it sent next came late
+    offset = wall0 - 50_000 * ms                       # wall minus monotonic
+    arrival_mono = stamps[6] + 9 * ms - offset
+    probe = {'gaps': [[arrival_mono - 2 * ms, 6.0, 1], [arrival_mono - 60 * ms, 30.0, 0]]}
+    out = bench.outlier(sent, latency, probe, offset)
+    assert out == {'max_at_s': 0.03, 'source_max_gap_ms': 15.0, 'machine_lost_ms_at_max': 6.0}
+    assert bench.outlier(sent, latency, None, offset)['machine_lost_ms_at_max'] is None
+    assert bench.outlier({}, {}, probe, offset) == {}
+    r = {'schema': 1, 'quick': True, 'date': '2026-12-16T00:00:00', 'command': 'x',
+         'machine': {'cpu_model': 'cpu', 'cores': 2, 'python': '3.11',
+                     'load_avg_1min_at_start': 0.0},
+         'controller': {'separate': {'p50_ms': 1.0, 'p99_ms': 2.0, 'max_ms': 9.0,
+                                     'received': 8, 'sent': 8, **out}},
+         'ratios': {}, 'targets': {}}
+    assert ("controller separate 9.0 ms at 0.03 s (the source's longest gap 15.0 ms, a "
+            "CPU's probe held off 6.0 ms on its way)") in bench.markdown(r)
 
 
 def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):

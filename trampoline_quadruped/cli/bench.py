@@ -51,6 +51,8 @@ SECONDS = {
 }
 #: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
 #: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
+#: how long the latency run waits after the first samples came through node processes
+SETTLE_SEPARATE_S = 4.0
 SCHED_PRIORITY = 50
 SCHED_PERIOD_MS = (1.0, 2.0)
 #: hardware runs: late ticks count from this long after the first IMU sample (the drivers
@@ -196,14 +198,18 @@ def _proc_name(pid: int) -> str:
 class CpuSampler:
     """CPU % of one core per process of a tree, between :meth:`start` and :meth:`stop`."""
 
-    def __init__(self, pid: int):
+    def __init__(self, pid: int, exclude: Sequence[int] = ()):
         self.pid = pid
+        self.exclude = set(exclude)          # these and their descendants (the probe)
         self.a: Dict[int, int] = {}
         self.t_a = 0.0
 
     def start(self) -> None:
+        skip = set(self.exclude)
+        for p in self.exclude:
+            skip.update(_descendants(p))
         self.a = {p: t for p in _descendants(self.pid)
-                  if (t := cpu_ticks(p)) is not None}
+                  if p not in skip and (t := cpu_ticks(p)) is not None}
         self.t_a = time.monotonic()
 
     def stop(self) -> Dict[str, float]:
@@ -269,6 +275,7 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     procs: List[subprocess.Popen] = []
+    probe: Optional[subprocess.Popen] = None
     nodes = []
     executor = None
     try:
@@ -312,7 +319,10 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
         while len(sink.latency_ns) < 200 and time.monotonic() < end:
             spinner.spin()
             progress.show('connecting')
-        settle = time.monotonic() + 1.0           # the mux arms its stale check at 0.5 s
+        # the mux arms its stale check at 0.5 s; node processes go on discovering each
+        # other's endpoints for a few seconds after the first samples get through, and in
+        # that time a publish of the source could block for 335 ms (docs/PERFORMANCE.md)
+        settle = time.monotonic() + (1.0 if layout == 'one' else SETTLE_SEPARATE_S)
         while time.monotonic() < settle:
             spinner.spin()
         mux = next((n for n in nodes if n.get_name() == 'foot_mux'), None)
@@ -326,8 +336,14 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
         late0 = late()
         sink.latency_ns.clear()
         source.sent.clear()
+        # the probe on each CPU beside the window, to tell an outlier the machine made
+        probe_json = tmp / f'sched-{kind}-{layout}.json'
+        probe = _spawn_probe(seconds + 60.0, SCHED_PERIOD_MS[1], probe_json,
+                             tmp / f'sched-{kind}-{layout}.log')
+        time.sleep(0.3)                       # its processes forked and pinned
+        wall_minus_mono = time.time_ns() - time.monotonic_ns()
         source.active = True
-        cpu = CpuSampler(os.getpid())
+        cpu = CpuSampler(os.getpid(), exclude=[probe.pid])
         cpu.start()
         c0 = time.process_time()
         end = time.monotonic() + seconds
@@ -341,22 +357,55 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
         while time.monotonic() < tail:
             spinner.spin()
         late1 = late()
+        _stop([probe])
+        machine = json.loads(probe_json.read_text()) if probe_json.exists() else None
         lat = [sink.latency_ns[s] for s in source.sent if s in sink.latency_ns]
         out = {'layout': layout, 'seconds': seconds, 'sent': len(source.sent),
                'received': len(lat), **_stats_ms(lat),
                'bench_process_cpu_pct': round(cpu_self, 1)}
+        out.update(outlier(source.sent, sink.latency_ns, machine, wall_minus_mono))
+        if machine:
+            out['machine'] = _probe_summary(machine, keep_gaps=5)
         if procs:
             out['node_processes_cpu_pct'] = cpu_procs
         if kind == 'controller':
             out['late_ticks'] = (late1 - late0) if None not in (late0, late1) else None
         return out
     finally:
-        _stop(procs)
+        _stop(procs + ([probe] if probe is not None else []))
         if executor is not None:
             executor.shutdown()
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+def outlier(sent: Dict[int, int], latency_ns: Dict[int, int], machine: Optional[dict],
+            wall_minus_mono_ns: int) -> dict:
+    """
+    Say where the worst sample of a latency run came from.
+
+    ``sent``: the source's stamps (wall ns, in order); ``latency_ns``: stamp -> latency.
+    ``max_at_s``: when the worst sample was stamped, from the first; ``source_max_gap_ms``:
+    the longest time between two of the source's samples (its own process stopped: the
+    samples of that time were never sent, and those queued behind it came late);
+    ``machine_lost_ms_at_max``: the most the probe of one CPU was held off during the
+    worst sample's journey (:func:`.bench_sched.machine_stall_near`; null without the
+    probe's result).
+    """
+    stamps = list(sent)
+    got = [(latency_ns[s], s) for s in stamps if s in latency_ns]
+    if not got:
+        return {}
+    worst, at = max(got)
+    gap = max((b - a for a, b in zip(stamps, stamps[1:])), default=0)
+    out = {'max_at_s': round((at - stamps[0]) * 1e-9, 3),
+           'source_max_gap_ms': round(gap * 1e-6, 2), 'machine_lost_ms_at_max': None}
+    if machine is not None:
+        arrival_mono = at + worst - wall_minus_mono_ns
+        out['machine_lost_ms_at_max'] = machine_stall_near(machine, arrival_mono,
+                                                           max(worst * 1e-6, 1.0))
+    return out
 
 
 # -- c: hardware path ----------------------------------------------------------------------
@@ -964,6 +1013,17 @@ def markdown(r: dict) -> str:
                 out.append(f"| {kind} | {layout} | {d['p50_ms']} / {d['p99_ms']} / "
                            f"{d['max_ms']} | {d['received']}/{d['sent']} | "
                            f"{d.get('late_ticks', '')} |")
+    worst = []
+    for kind in ('baseline', 'controller'):
+        for layout in ('one', 'separate'):
+            d = _get(r, kind, layout)
+            if d and 'max_at_s' in d:
+                lost = d.get('machine_lost_ms_at_max')
+                worst.append(f"{kind} {layout} {d['max_ms']} ms at {d['max_at_s']} s (the "
+                             f"source's longest gap {d['source_max_gap_ms']} ms, a CPU's probe "
+                             f"held off {'?' if lost is None else lost} ms on its way)")
+    if worst:
+        out += ['', 'The worst samples: ' + '; '.join(worst) + '.']
     out += ['', '| hardware path | ticks | late | latches | CPU % of one core (graph) | '
             'simulators CPU % | per process |', '|---|---|---|---|---|---|---|']
     for layout in ('one', 'separate'):
