@@ -2,6 +2,7 @@
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -80,6 +81,25 @@ def test_baseline_latency_is_measured(tmp_path):
     assert 'node_processes_cpu_pct' not in out            # the probe is not a node
 
 
+def test_the_cpu_sampler_leaves_out_the_processes_it_is_told_to():
+    busy = [sys.executable, '-c', 'import time\nt = time.monotonic()\n'
+            'while time.monotonic() - t < 1.5: pass']
+    kept = subprocess.Popen(busy + ['kept'])
+    left = subprocess.Popen(busy + ['left'])
+    try:
+        time.sleep(0.2)
+        cpu = bench.CpuSampler(os.getpid(), exclude=[left.pid])
+        cpu.start()
+        time.sleep(0.8)
+        pct = cpu.stop()
+    finally:
+        kept.wait(10)
+        left.wait(10)
+    # both go by the interpreter's name: the one left out must not add to the sum
+    total = sum(v for k, v in pct.items() if k != 'bench (source, sink)')
+    assert 40.0 < total < 160.0, pct            # one busy process, not two
+
+
 def test_the_worst_sample_is_put_down_to_the_source_or_the_machine():
     ms = 1_000_000
     wall0 = 1_700_000_000_000 * ms
@@ -90,10 +110,15 @@ def test_the_worst_sample_is_put_down_to_the_source_or_the_machine():
     latency[stamps[6]] = 9 * ms                        # and what it sent next came late
     offset = wall0 - 50_000 * ms                       # wall minus monotonic
     arrival_mono = stamps[6] + 9 * ms - offset
-    probe = {'gaps': [[arrival_mono - 2 * ms, 6.0, 1], [arrival_mono - 60 * ms, 30.0, 0]]}
+    probe = {'gaps': [[arrival_mono - 2 * ms, 6.0, 1], [arrival_mono - 60 * ms, 30.0, 0]],
+             'sampling_from_ns': 0}
     out = bench.outlier(sent, latency, probe, offset)
-    assert out == {'max_at_s': 0.03, 'source_max_gap_ms': 15.0, 'machine_lost_ms_at_max': 6.0}
+    assert out == {'max_at_s': 0.03, 'source_max_gap_ms': 15.0,
+                   'source_gap_before_max_ms': 15.0, 'machine_lost_ms_at_max': 6.0}
     assert bench.outlier(sent, latency, None, offset)['machine_lost_ms_at_max'] is None
+    # a probe not yet watching every CPU when the worst sample set out says nothing
+    late = dict(probe, sampling_from_ns=arrival_mono - 5 * ms)
+    assert bench.outlier(sent, latency, late, offset)['machine_lost_ms_at_max'] is None
     assert bench.outlier({}, {}, probe, offset) == {}
     r = {'schema': 1, 'quick': True, 'date': '2026-12-16T00:00:00', 'command': 'x',
          'machine': {'cpu_model': 'cpu', 'cores': 2, 'python': '3.11',
@@ -101,8 +126,11 @@ def test_the_worst_sample_is_put_down_to_the_source_or_the_machine():
          'controller': {'separate': {'p50_ms': 1.0, 'p99_ms': 2.0, 'max_ms': 9.0,
                                      'received': 8, 'sent': 8, **out}},
          'ratios': {}, 'targets': {}}
-    assert ("controller separate 9.0 ms at 0.03 s (the source's longest gap 15.0 ms, a "
-            "CPU's probe held off 6.0 ms on its way)") in bench.markdown(r)
+    assert ("controller separate 9.0 ms at 0.03 s (the source's gap before it 15.0 ms, its "
+            "longest 15.0 ms; a CPU's probe held off 6.0 ms on its way)") in bench.markdown(r)
+    r['controller']['separate'] = {'layout': 'separate', 'mux_latched': True, 'error': 'x'}
+    assert '| controller | separate | x |' in bench.markdown(r)
+    assert bench._targets(r)['controller_p99_ratio_one']['met'] is None
 
 
 def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):

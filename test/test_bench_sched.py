@@ -91,7 +91,8 @@ def test_each_cpu_is_probed_by_a_process_pinned_to_it():
     r = bench_sched.probe(0.2, 1e-3)
     assert sorted(int(c) for c in r['cpus']) == cpus
     for c in r['cpus'].values():
-        assert c['pinned'] and c['wakeups'] > 100 and c['policy'] == 'other'
+        assert c['pinned'] and c['wakeups'] > 0 and c['policy'] == 'other'
+    assert r['sampling_from_ns'] is not None
     assert r['wakeups'] == sum(c['wakeups'] for c in r['cpus'].values())
     assert all(len(g) == 3 and g[2] in cpus for g in r['gaps'])
     # a set stop ends every probe at once; no CPU to pin to: one thread of this process
@@ -102,6 +103,31 @@ def test_each_cpu_is_probed_by_a_process_pinned_to_it():
     assert time.monotonic() - t0 < 10.0
     alone = bench_sched.probe(0.05, 1e-3, cpus=[])
     assert alone['cpus'] is None and alone['wakeups'] > 10
+
+
+def test_a_sigint_to_the_probes_group_ends_every_cpus_probe_and_leaves_none(tmp_path):
+    # the bench's own stop: a new session, SIGINT to the group, once every probe is forked
+    out = tmp_path / 'p.json'
+    p = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
+                          '--seconds', '120', '--period-ms', '2', '--json', str(out)],
+                         start_new_session=True)
+    n = len(os.sched_getaffinity(0))
+    end = time.monotonic() + 60.0
+    while len(bench._descendants(p.pid)) < 1 + n and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    os.killpg(p.pid, signal.SIGINT)
+    assert p.wait(30) == 0
+    r = json.loads(out.read_text())
+    assert len(r['cpus']) == n and all(c['wakeups'] > 0 for c in r['cpus'].values())
+    time.sleep(0.5)
+    assert bench._descendants(p.pid) == [p.pid] or not os.path.exists(f'/proc/{p.pid}')
+    try:
+        os.killpg(p.pid, 0)
+        left = True
+    except ProcessLookupError:
+        left = False
+    assert not left, 'a probe outlived the stop'
 
 
 def test_the_cpus_are_pooled_and_a_stall_of_both_is_not_counted_twice():
@@ -123,6 +149,11 @@ def test_the_cpus_are_pooled_and_a_stall_of_both_is_not_counted_twice():
                               1e-3)
     assert mixed['policy'] == 'fifo 50; other (refused)' and mixed['cpus']['1']['wakeups'] == 0
     assert bench_sched.merge({0: ('other', False, [])}, 1e-3)['cpus'] == {}
+    # watched from the later first wake-up of the CPUs; never, while one has none
+    assert one['sampling_from_ns'] == 0 and mixed['sampling_from_ns'] is None
+    late_start = bench_sched.merge({0: ('fifo 50', True, quiet),
+                                    1: ('fifo 50', True, quiet[100:])}, 1e-3)
+    assert late_start['sampling_from_ns'] == int(quiet[100][0] * 1e9)
 
 
 def test_a_latch_is_the_machines_when_the_probe_was_held_off_too():

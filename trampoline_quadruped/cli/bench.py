@@ -49,10 +49,10 @@ SECONDS = {
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
     'recorder': (2.0, 10.0), 'sched': (2.0, 30.0),
 }
-#: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
-#: beside a hardware run (2 ms there: half the wake-ups to take from the graph's cores)
 #: how long the latency run waits after the first samples came through node processes
 SETTLE_SEPARATE_S = 4.0
+#: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
+#: beside a timed run (2 ms there: half the wake-ups to take from the graph's cores)
 SCHED_PRIORITY = 50
 SCHED_PERIOD_MS = (1.0, 2.0)
 #: hardware runs: late ticks count from this long after the first IMU sample (the drivers
@@ -314,6 +314,12 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
             executor.add_node(n)
         spinner = Spinner(executor, sink)
         freeze_startup_objects()
+        # the probe on each CPU from here (it starts while the graph connects and settles:
+        # the source must not stop, or a mux of its own process would latch), to tell an
+        # outlier of the window that the machine made
+        probe_json = tmp / f'sched-{kind}-{layout}.json'
+        probe = _spawn_probe(seconds + 90.0, SCHED_PERIOD_MS[1], probe_json,
+                             tmp / f'sched-{kind}-{layout}.log')
         sink.active = True
         end = time.monotonic() + 30.0
         while len(sink.latency_ns) < 200 and time.monotonic() < end:
@@ -333,14 +339,15 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
             v = monitor.diag_value('foot_mux', 'assembler_late_ticks')
             return None if v is None else int(float(v))
 
+        def latched() -> Optional[bool]:
+            if mux is not None:
+                return bool(mux.core.latched)
+            v = monitor.diag_value('foot_mux', 'latched')
+            return None if v is None else v == 'True'
+
         late0 = late()
         sink.latency_ns.clear()
         source.sent.clear()
-        # the probe on each CPU beside the window, to tell an outlier the machine made
-        probe_json = tmp / f'sched-{kind}-{layout}.json'
-        probe = _spawn_probe(seconds + 60.0, SCHED_PERIOD_MS[1], probe_json,
-                             tmp / f'sched-{kind}-{layout}.log')
-        time.sleep(0.3)                       # its processes forked and pinned
         wall_minus_mono = time.time_ns() - time.monotonic_ns()
         source.active = True
         cpu = CpuSampler(os.getpid(), exclude=[probe.pid])
@@ -370,6 +377,14 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
             out['node_processes_cpu_pct'] = cpu_procs
         if kind == 'controller':
             out['late_ticks'] = (late1 - late0) if None not in (late0, late1) else None
+            # a latched mux answers each IMU sample at once with the safe stance: the
+            # figures would be of a graph without its generators
+            out['mux_latched'] = latched()
+            if out['mux_latched']:
+                return {'layout': layout, 'seconds': seconds, 'mux_latched': True,
+                        'error': 'foot_mux latched the safe stance during the run: the '
+                                 "latency is not the controller graph's",
+                        'figures_while_latched': out}
         return out
     finally:
         _stop(procs + ([probe] if probe is not None else []))
@@ -389,9 +404,10 @@ def outlier(sent: Dict[int, int], latency_ns: Dict[int, int], machine: Optional[
     ``max_at_s``: when the worst sample was stamped, from the first; ``source_max_gap_ms``:
     the longest time between two of the source's samples (its own process stopped: the
     samples of that time were never sent, and those queued behind it came late);
+    ``source_gap_before_max_ms``: the gap just before the worst sample;
     ``machine_lost_ms_at_max``: the most the probe of one CPU was held off during the
     worst sample's journey (:func:`.bench_sched.machine_stall_near`; null without the
-    probe's result).
+    probe's result or when not every CPU's probe was sampling yet).
     """
     stamps = list(sent)
     got = [(latency_ns[s], s) for s in stamps if s in latency_ns]
@@ -399,9 +415,13 @@ def outlier(sent: Dict[int, int], latency_ns: Dict[int, int], machine: Optional[
         return {}
     worst, at = max(got)
     gap = max((b - a for a, b in zip(stamps, stamps[1:])), default=0)
+    i = stamps.index(at)
     out = {'max_at_s': round((at - stamps[0]) * 1e-9, 3),
-           'source_max_gap_ms': round(gap * 1e-6, 2), 'machine_lost_ms_at_max': None}
-    if machine is not None:
+           'source_max_gap_ms': round(gap * 1e-6, 2),
+           'source_gap_before_max_ms': round((at - stamps[i - 1]) * 1e-6, 2) if i else None,
+           'machine_lost_ms_at_max': None}
+    if machine is not None and machine.get('sampling_from_ns') is not None \
+            and machine['sampling_from_ns'] <= at - wall_minus_mono_ns:
         arrival_mono = at + worst - wall_minus_mono_ns
         out['machine_lost_ms_at_max'] = machine_stall_near(machine, arrival_mono,
                                                            max(worst * 1e-6, 1.0))
@@ -980,7 +1000,7 @@ def _sched_line(d: dict) -> str:
     cpus = d.get('cpus')
     where = ''
     if cpus:
-        maxima = ' / '.join(str(c.get('max_ms')) for _, c in
+        maxima = ' / '.join(str(c.get('max_ms', 'none')) for _, c in
                             sorted(cpus.items(), key=lambda kv: int(kv[0])))
         where = f'one process pinned to each of {len(cpus)} CPUs (max {maxima} ms), pooled: '
     return (f"{d.get('policy')}, {d.get('period_ms')} ms period, {where}late p50 "
@@ -1020,8 +1040,9 @@ def markdown(r: dict) -> str:
             if d and 'max_at_s' in d:
                 lost = d.get('machine_lost_ms_at_max')
                 worst.append(f"{kind} {layout} {d['max_ms']} ms at {d['max_at_s']} s (the "
-                             f"source's longest gap {d['source_max_gap_ms']} ms, a CPU's probe "
-                             f"held off {'?' if lost is None else lost} ms on its way)")
+                             f"source's gap before it {d.get('source_gap_before_max_ms')} ms, "
+                             f"its longest {d['source_max_gap_ms']} ms; a CPU's probe held "
+                             f"off {'?' if lost is None else lost} ms on its way)")
     if worst:
         out += ['', 'The worst samples: ' + '; '.join(worst) + '.']
     out += ['', '| hardware path | ticks | late | latches | CPU % of one core (graph) | '

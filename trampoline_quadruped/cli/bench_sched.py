@@ -19,14 +19,17 @@ One probe per CPU, because a virtual machine's CPUs stall one at a time: the hos
 each on its own schedule, and a thread on a stalled CPU waits while the other CPU runs
 on. One unpinned thread sees only the CPU it happens to sleep on. The figures are pooled
 over the CPUs (``wakeups``, ``over_*`` and the percentiles over all wake-ups;
-``lost_ms_max_window`` of the worst CPU), each CPU's own under ``cpus``, and every listed
-late wake-up carries its CPU. Where pinning is not possible (no CPU affinity on this OS),
-one unpinned thread samples, and ``cpus`` is null. The bench runs it alone (the
-machine's floor) and beside each hardware run (to tell a latch that the machine caused:
-:func:`machine_stall_near`).
+``lost_ms_max_window`` of the worst CPU; a stall of both CPUs counts twice in the pooled
+counts, so they are not comparable with one thread's of earlier runs), each CPU's own
+under ``cpus``, ``sampling_from_ns`` the monotonic time from which every CPU was watched,
+and every listed late wake-up carries its CPU. Where pinning is not possible (no CPU
+affinity on this OS), one unpinned thread samples, and ``cpus`` is null. The bench runs
+it alone (the machine's floor) and beside each timed run (the latency and hardware runs:
+to tell a latch or a late sample that the machine caused: :func:`machine_stall_near`).
 """
 import argparse
 import bisect
+import ctypes
 import json
 import multiprocessing
 import os
@@ -35,6 +38,7 @@ import sys
 import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
+from ..hw.threads import die_with_parent
 from ..ros.realtime import PRIORITY_MAX, PRIORITY_MIN
 
 #: a wake-up later than this lost a control tick (the loop's period)
@@ -45,6 +49,8 @@ WINDOW_S = 0.1
 LIST_MS = 1.0
 #: at most this many late wake-ups are listed
 MAX_GAPS = 5000
+#: a CPU's probe that has sent nothing this long after its sampling time is killed
+ANSWER_GRACE_S = 30.0
 
 
 def set_fifo(priority: Optional[int]) -> str:
@@ -124,9 +130,9 @@ def summarise(wakes: Sequence[tuple], period_s: float, policy: str = 'other',
 
 
 def _probe_cpu(cpu: int, seconds: float, period_s: float, priority: Optional[int],
-               stop, conn) -> None:
+               stop, conn, parent_pid: int) -> None:
     """In a forked probe: pin to ``cpu``, ask for the policy, sample, send the result back."""
-    _die_with_parent()
+    die_with_parent(parent_pid)
     try:
         os.sched_setaffinity(0, {cpu})
         pinned = os.sched_getaffinity(0) == {cpu}
@@ -137,57 +143,68 @@ def _probe_cpu(cpu: int, seconds: float, period_s: float, priority: Optional[int
     conn.close()
 
 
-def _die_with_parent() -> None:
-    """Ask the kernel to kill this process when its parent dies (Linux; else nothing)."""
-    parent = os.getppid()
-    try:
-        import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)   # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        return
-    if os.getppid() != parent:            # the parent died before the request
-        os._exit(1)
-
-
 def probe(seconds: float, period_s: float, priority: Optional[int] = None,
           cpus: Optional[Sequence[int]] = None, stop=None) -> Dict:
     """
     Sample every CPU of ``cpus`` (default: this process's affinity) in a process pinned to it.
 
-    ``stop`` must be a ``multiprocessing`` event of the fork context (:func:`stop_event`)
-    to reach the probes. Without CPU affinity (or with no CPU given) one unpinned thread
-    of this process samples. Returns :func:`merge` of the CPUs' samples.
+    ``stop`` must be a :func:`stop_event` to reach the probes. Without CPU affinity (or
+    with no CPU given) one unpinned thread of this process samples. A probe that sends
+    nothing by ``seconds`` + 30 s is killed and counts with no wake-up. Returns
+    :func:`merge` of the CPUs' samples.
     """
     if cpus is None:
         cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else []
     if not cpus or not hasattr(os, 'sched_setaffinity'):
         policy = set_fifo(priority)
-        out = summarise(sample(seconds, period_s, stop), period_s, policy)
+        wakes = sample(seconds, period_s, stop)
+        out = summarise(wakes, period_s, policy)
         out['cpus'] = None
+        out['sampling_from_ns'] = int(wakes[0][0] * 1e9) if wakes else None
         return out
     ctx = multiprocessing.get_context('fork')
     runs = []
     for cpu in cpus:
         recv, send = ctx.Pipe(duplex=False)
         proc = ctx.Process(target=_probe_cpu, args=(cpu, seconds, period_s, priority, stop,
-                                                    send), daemon=True)
+                                                    send, os.getpid()), daemon=True)
         proc.start()
         send.close()
         runs.append((cpu, proc, recv))
     per_cpu = {}
+    deadline = time.monotonic() + seconds + ANSWER_GRACE_S
     for cpu, proc, recv in runs:
         try:
-            per_cpu[cpu] = recv.recv()
-        except EOFError:                  # the probe died before it could send
-            per_cpu[cpu] = (f'other (the probe of CPU {cpu} ended with exit '
-                            f'{proc.exitcode})', False, [])
+            if recv.poll(max(0.0, deadline - time.monotonic())):
+                per_cpu[cpu] = recv.recv()
+                proc.join(5.0)
+                continue
+            why = 'sent nothing in time'
+            proc.kill()
+        except EOFError:                  # it died before it could send
+            why = 'died'
         proc.join(5.0)
+        per_cpu[cpu] = (f'other (the probe of CPU {cpu} {why}, exit {proc.exitcode})',
+                        False, [])
     return merge(per_cpu, period_s)
 
 
-def stop_event():
-    """Return an event that ends :func:`probe`'s processes as well as its caller's loop."""
-    return multiprocessing.get_context('fork').Event()
+class _Flag:
+    """A stop flag shared with forked processes; a signal handler may set it (no lock)."""
+
+    def __init__(self, ctx):
+        self._value = ctx.RawValue(ctypes.c_bool, False)
+
+    def set(self) -> None:  # noqa: A003 - the threading.Event interface
+        self._value.value = True
+
+    def is_set(self) -> bool:
+        return bool(self._value.value)
+
+
+def stop_event() -> _Flag:
+    """Return a flag that ends :func:`probe`'s processes as well as its caller's loop."""
+    return _Flag(multiprocessing.get_context('fork'))
 
 
 def merge(per_cpu: Dict[int, Tuple[str, bool, List[tuple]]], period_s: float) -> Dict:
@@ -195,6 +212,10 @@ def merge(per_cpu: Dict[int, Tuple[str, bool, List[tuple]]], period_s: float) ->
     pooled = sorted(w for _, _, wakes in per_cpu.values() for w in wakes)
     policies = sorted({policy for policy, _, _ in per_cpu.values()})
     out = summarise(pooled, period_s, '; '.join(policies))
+    # from when every CPU was watched (monotonic ns; null if one never was)
+    firsts = [wakes[0][0] for _, _, wakes in per_cpu.values() if wakes]
+    out['sampling_from_ns'] = (int(max(firsts) * 1e9) if firsts and
+                               len(firsts) == len(per_cpu) else None)
     if not pooled:
         out['cpus'] = {}
         return out

@@ -9,10 +9,13 @@ user (and ``tools/thread_cpu.py``) sees which of them uses the CPU: ``imu-rx``,
 Linux only (``prctl(PR_SET_NAME)``, 15 bytes); elsewhere it does nothing. No ROS here.
 """
 import ctypes
+import os
+import signal
 import sys
 import threading
 from typing import Optional
 
+_PR_SET_PDEATHSIG = 1
 _PR_SET_NAME = 15
 #: the kernel keeps 15 bytes of a thread's name (16 with the terminating zero)
 OS_NAME_BYTES = 15
@@ -60,3 +63,20 @@ def name_os_thread(name: Optional[str] = None) -> bool:
         return prctl(_PR_SET_NAME, ctypes.c_char_p(raw.encode('utf-8')), 0, 0, 0) == 0
     except Exception:  # noqa: BLE001
         return False
+
+
+def die_with_parent(parent_pid: int, sig: int = signal.SIGKILL) -> bool:
+    """
+    Ask the kernel to send ``sig`` to this process when its parent ``parent_pid`` dies.
+
+    For a forked helper process (the bench's probes) that must not outlive its parent.
+    When the parent is already gone, exits at once (status 1). Linux only
+    (``prctl(PR_SET_PDEATHSIG)``).
+
+    :returns: True if the kernel took the request; False where it cannot.
+    """
+    prctl = _load_prctl()
+    ok = bool(prctl) and prctl(_PR_SET_PDEATHSIG, int(sig), 0, 0, 0) == 0
+    if os.getppid() != parent_pid:          # it died before the request took effect
+        os._exit(1)
+    return ok
