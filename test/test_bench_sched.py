@@ -76,7 +76,11 @@ def test_the_probe_ends_on_sigint_and_still_writes_its_result(tmp_path):
     out = tmp_path / 'p.json'
     p = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
                           '--seconds', '60', '--json', str(out)])
-    time.sleep(1.0)
+    end = time.monotonic() + 60.0           # its handler is in place once it has forked
+    while len(bench._descendants(p.pid)) < 1 + len(os.sched_getaffinity(0)) \
+            and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(0.5)
     p.send_signal(signal.SIGINT)
     assert p.wait(20) == 0
     r = json.loads(out.read_text())
