@@ -134,6 +134,32 @@ def test_a_sigint_to_the_probes_group_ends_every_cpus_probe_and_leaves_none(tmp_
     assert not left, 'a probe outlived the stop'
 
 
+def test_the_probe_ends_when_whoever_started_it_is_killed(tmp_path):
+    out = tmp_path / 'p.json'
+    starter = subprocess.Popen([sys.executable, '-c', (
+        'import subprocess, sys, time\n'
+        f'p = subprocess.Popen([sys.executable, "-m", "trampoline_quadruped.cli.bench_sched", '
+        f'"--seconds", "120", "--period-ms", "2", "--json", {str(out)!r}])\n'
+        'print(p.pid, flush=True)\n'
+        'time.sleep(120)\n')], stdout=subprocess.PIPE, text=True, start_new_session=True)
+    probe_pid = int(starter.stdout.readline())
+    n = len(os.sched_getaffinity(0))
+    end = time.monotonic() + 60.0
+    while len(bench._descendants(probe_pid)) < 1 + n and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    starter.kill()                              # no SIGINT: it just dies
+    starter.wait(10)
+    end = time.monotonic() + 30.0
+    while os.path.exists(f'/proc/{probe_pid}') and time.monotonic() < end:
+        time.sleep(0.1)
+    gone = not os.path.exists(f'/proc/{probe_pid}') or open(
+        f'/proc/{probe_pid}/stat').read().rsplit(')', 1)[1].split()[0] == 'Z'
+    assert gone, 'the probe outlived its starter'
+    r = json.loads(out.read_text())             # it stopped as on SIGTERM: result written
+    assert len(r['cpus']) == n and r['wakeups'] > 0
+
+
 def test_the_cpus_are_pooled_and_a_stall_of_both_is_not_counted_twice():
     L = 10_000_000_000
     quiet = _wakes({})

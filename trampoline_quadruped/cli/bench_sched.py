@@ -297,6 +297,9 @@ def main(argv=None) -> int:
     stop = stop_event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
+    # the same when whoever started it dies without stopping it (a killed bench): no
+    # SCHED_FIFO probe runs on to its bound
+    die_with_parent(os.getppid(), signal.SIGTERM)
     period = a.period_ms * 1e-3
     out = probe(a.seconds, period, a.priority, stop=stop)
     text = json.dumps(out)
