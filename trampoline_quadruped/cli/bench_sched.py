@@ -15,7 +15,7 @@ it runs at the normal policy and says so (``policy``). It does no work between w
 so a late wake-up is time the machine did not give a ready thread on that CPU; a 5 ms
 control loop cannot be held tighter than this.
 
-One probe per CPU, because a virtual machine's CPUs stall one at a time: the host runs
+One probe per CPU, because a virtual machine's CPUs can stall one at a time: the host runs
 each on its own schedule, and a thread on a stalled CPU waits while the other CPU runs
 on. One unpinned thread sees only the CPU it happens to sleep on. The figures are pooled
 over the CPUs (``wakeups``, ``over_*`` and the percentiles over all wake-ups;
