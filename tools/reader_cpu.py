@@ -23,6 +23,7 @@ after each wake-up (docs/PERFORMANCE.md).
 import argparse
 import math
 import multiprocessing as mp
+import os
 import threading
 import time
 
@@ -42,9 +43,8 @@ def _device(conn, kind: str, seconds: float) -> None:
 
 
 def _thread_cpu_s(tid: int) -> float:
-    with open(f'/proc/self/task/{tid}/stat') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / 100.0     # utime + stime, clock ticks
+    from trampoline_quadruped.cli.bench import cpu_ticks
+    return cpu_ticks(os.getpid(), tid) / os.sysconf('SC_CLK_TCK')
 
 
 def back_to_back_feet(n_reads: int, pressed: bool) -> float:

@@ -28,37 +28,7 @@ import os
 import sys
 import time
 
-
-def snapshot(pid: int) -> dict:
-    """
-    Return {tid: (name, user, system ticks, voluntary switches, ready wait ns, runs)}.
-
-    One entry per thread of ``pid``; the last two are 0 where the kernel keeps no
-    schedstat.
-    """
-    out = {}
-    base = f'/proc/{pid}/task'
-    for tid in os.listdir(base):
-        try:
-            with open(f'{base}/{tid}/stat') as f:
-                head, tail = f.read().rsplit(')', 1)
-            fields = tail.split()
-            name = head.split('(', 1)[1]
-            switches = 0
-            with open(f'{base}/{tid}/status') as f:
-                for line in f:
-                    if line.startswith('voluntary_ctxt_switches:'):
-                        switches = int(line.split()[1])
-            wait_ns = runs = 0
-            try:
-                with open(f'{base}/{tid}/schedstat') as f:
-                    _, wait_ns, runs = (int(v) for v in f.read().split()[:3])
-            except (OSError, ValueError):
-                pass
-            out[int(tid)] = (name, int(fields[11]), int(fields[12]), switches, wait_ns, runs)
-        except (OSError, IndexError, ValueError):
-            continue                      # the thread ended meanwhile
-    return out
+from trampoline_quadruped.cli.bench import thread_stats
 
 
 def main(argv=None) -> int:
@@ -68,9 +38,9 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     hz = os.sysconf('SC_CLK_TCK')
     try:
-        a, t0 = snapshot(args.pid), time.monotonic()
+        a, t0 = thread_stats(args.pid), time.monotonic()
         time.sleep(args.seconds)
-        b, t1 = snapshot(args.pid), time.monotonic()
+        b, t1 = thread_stats(args.pid), time.monotonic()
     except FileNotFoundError:
         print(f'no process {args.pid}', file=sys.stderr)
         return 1

@@ -157,6 +157,39 @@ def cpu_ticks(pid: int, tid: Optional[int] = None) -> Optional[int]:
         return None
 
 
+def thread_stats(pid: int) -> Dict[int, tuple]:
+    """
+    Return {tid: (name, user, system ticks, voluntary switches, ready wait ns, runs)}.
+
+    One entry per thread of ``pid``, from ``/proc/PID/task/TID/{stat,status,schedstat}``
+    (the last two 0 where the kernel keeps no schedstat); a thread that ends meanwhile is
+    left out. ``tools/thread_cpu.py`` and the bare floor's threads read it.
+    """
+    out = {}
+    base = f'/proc/{pid}/task'
+    for tid in os.listdir(base):
+        try:
+            with open(f'{base}/{tid}/stat') as f:
+                head, tail = f.read().rsplit(')', 1)
+            fields = tail.split()
+            name = head.split('(', 1)[1]
+            switches = 0
+            with open(f'{base}/{tid}/status') as f:
+                for line in f:
+                    if line.startswith('voluntary_ctxt_switches:'):
+                        switches = int(line.split()[1])
+            wait_ns = runs = 0
+            try:
+                with open(f'{base}/{tid}/schedstat') as f:
+                    _, wait_ns, runs = (int(v) for v in f.read().split()[:3])
+            except (OSError, ValueError):
+                pass
+            out[int(tid)] = (name, int(fields[11]), int(fields[12]), switches, wait_ns, runs)
+        except (OSError, IndexError, ValueError):
+            continue
+    return out
+
+
 def _descendants(pid: int) -> List[int]:
     """``pid`` and every process below it (from /proc)."""
     parent: Dict[int, int] = {}

@@ -36,7 +36,7 @@ import time
 import tty
 from typing import Dict, List, Optional
 
-from .bench import cpu_ticks
+from .bench import thread_stats
 from ..hw.simulators import read_ports_yaml
 
 NS = '/bench_hw'
@@ -74,18 +74,8 @@ def _stamped(buf: bytearray) -> bytes:
 
 def _thread_ticks() -> Dict[int, tuple]:
     """Thread id -> (CPU clock ticks, voluntary context switches), from /proc."""
-    out = {}
-    for tid in map(int, os.listdir('/proc/self/task')):
-        ticks = cpu_ticks(os.getpid(), tid)       # /proc/TID/stat would be the process's
-        try:
-            with open(f'/proc/self/task/{tid}/status') as f:
-                vol = next(int(line.split()[1]) for line in f
-                           if line.startswith('voluntary_ctxt_switches'))
-        except (OSError, IndexError, ValueError, StopIteration):
-            continue
-        if ticks is not None:
-            out[tid] = (ticks, vol)
-    return out
+    return {tid: (user + system, vol)
+            for tid, (_, user, system, vol, _, _) in thread_stats(os.getpid()).items()}
 
 
 class BareHardware:

@@ -145,7 +145,13 @@ def frame_gyro(f: Frame) -> np.ndarray:
 
 def frame_angles(f: Frame) -> np.ndarray:
     """0x53 frame -> roll, pitch, yaw in rad, shape (3,)."""
-    return np.array([math.radians(v / 32768.0 * 180.0) for v in f.values[:3]])
+    return np.array(_angles_rad(f))
+
+
+def _angles_rad(f: Frame) -> Tuple[float, float, float]:
+    """0x53 frame -> (roll, pitch, yaw) in rad, as floats (no array for a check)."""
+    roll, pitch, yaw = (math.radians(v / 32768.0 * 180.0) for v in f.values[:3])
+    return roll, pitch, yaw
 
 
 def frame_quat_raw(f: Frame) -> np.ndarray:
@@ -281,9 +287,8 @@ class BurstAssembler:
         q = (x / n, y / n, z / n, w / n)
         if angles is not None:
             self.compared += 1
-            # frame_angles' arithmetic, in floats (no arrays for a check)
-            roll, pitch, yaw = (math.radians(v / 32768.0 * 180.0) for v in angles.values[:3])
-            if not quat_angle(q, rpy_to_quat(roll, pitch, yaw).tolist()) <= self.angle_tol_rad:
+            if not quat_angle(q, rpy_to_quat(*_angles_rad(angles)).tolist()) \
+                    <= self.angle_tol_rad:
                 self.rejected_angles += 1
                 return None
         return np.array(q)
