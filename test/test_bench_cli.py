@@ -146,6 +146,32 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     assert bench._recorder_dropped(tmp_path / 'no.log') is None
 
 
+def test_the_recorder_counts_only_what_it_logged_in_the_window(tmp_path):
+    # the warm-up before a rate's window is recorded too; only what the recorder logged
+    # from the window's start counts, per topic, and a missing bag is nothing recorded
+    from geometry_msgs.msg import Twist
+    from rclpy.serialization import serialize_message
+
+    from trampoline_quadruped.recording.msgdefs import MessageDefinitionCache
+    from trampoline_quadruped.recording.writer import BagWriter, TopicInfo
+
+    defs = MessageDefinitionCache()
+    w = BagWriter(str(tmp_path / 'r.mcap'))
+    for topic in ('/cmd_vel', '/sim/push'):
+        w.add_topic(TopicInfo(topic, 'geometry_msgs/msg/Twist',
+                              defs.full_text('geometry_msgs/msg/Twist')))
+    data = serialize_message(Twist())
+    for t in range(10):                     # log times 0..9 s
+        w.push('/cmd_vel', t * 1_000_000_000, data)
+        if t % 2:
+            w.push('/sim/push', t * 1_000_000_000, data)
+    w.close()
+    got = bench.logged_since(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
+                             4_000_000_000)
+    assert got == {'/cmd_vel': 6, '/sim/push': 3, '/x': 0}
+    assert bench.logged_since(tmp_path / 'none.mcap', ['/cmd_vel'], 0) == {'/cmd_vel': 0}
+
+
 def test_the_machine_names_its_cpu_generation():
     # two VMs both called "AMD EPYC" differed 2x in speed: the family and model tell them
     m = bench._machine()

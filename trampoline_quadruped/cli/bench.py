@@ -47,8 +47,11 @@ SECONDS = {
     'latency': (3.0, 20.0), 'hardware': (6.0, 60.0), 'hardware_bare': (2.0, 20.0),
     'lockstep': (6.0, 20.0),
     'realtime': (6.0, 60.0), 'closed_loop': (5.0, 20.0), 'physics': (2.0, 10.0),
-    'recorder': (2.0, 10.0), 'sched': (2.0, 30.0),
+    'recorder': (1.5, 10.0), 'sched': (2.0, 30.0),
 }
+#: the latency run's graph is connected once this many samples came through it (the
+#: settle follows)
+CONNECTED_SAMPLES = 20
 #: how long the latency run waits after the first samples came through node processes
 SETTLE_SEPARATE_S = 4.0
 #: the scheduling-latency probe (cli/bench_sched.py): SCHED_FIFO priority, period alone /
@@ -130,7 +133,10 @@ class Progress:
             if poll is not None and poll():
                 return
             self.show(f'{end - time.monotonic():4.0f} s left')
-            time.sleep(min(0.5, max(0.0, end - time.monotonic())))
+            # a poll is looked at every 50 ms: a process that ended is not waited on for
+            # up to half a second (a dozen waits of a quick run)
+            time.sleep(min(0.05 if poll is not None else 0.5,
+                           max(0.0, end - time.monotonic())))
 
 
 def _stats_ms(values_ns: Sequence[float], quantiles: Sequence[float] = (50, 99)
@@ -355,7 +361,7 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
                              tmp / f'sched-{kind}-{layout}.log')
         sink.active = True
         end = time.monotonic() + 30.0
-        while len(sink.latency_ns) < 200 and time.monotonic() < end:
+        while len(sink.latency_ns) < CONNECTED_SAMPLES and time.monotonic() < end:
             spinner.spin()
             progress.show('connecting')
         # the mux arms its stale check at 0.5 s; node processes go on discovering each
@@ -393,7 +399,9 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
         source.active = False
         cpu_self = 100.0 * (time.process_time() - c0) / seconds
         cpu_procs = cpu.stop()
-        tail = time.monotonic() + 1.5
+        # the last samples on their way; a mux in its own process reports its late ticks
+        # on /diagnostics (1 Hz), so wait for its next status
+        tail = time.monotonic() + (1.5 if procs and kind == 'controller' else 0.3)
         while time.monotonic() < tail:
             spinner.spin()
         late1 = late()
@@ -765,7 +773,6 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
     import rclpy
     from rclpy.qos import QoSProfile
 
-    from ..recording.reader import bag_info
     from ..ros import qos as contract
 
     results = []
@@ -796,7 +803,16 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                     node.count_subscribers(t) > 0 for t in names):
                 progress.show(f'recorder: waiting for it to subscribe ({rate:.0f} Hz)')
                 time.sleep(0.1)
-            time.sleep(1.0)
+            # a warm-up of 1 s at 20 Hz a topic, not counted: the recorder's side of the
+            # matching can lag the side seen here (a fixed 1 s wait before the window lost
+            # the window's first 0.5 s of some topics at the first rate on a slow machine),
+            # and the first send to its port opens it (a 333 ms health check at times)
+            for _ in range(20):
+                for pub, msg in pubs:
+                    pub.publish(msg)
+                time.sleep(0.05)
+            time.sleep(0.2)
+            start_ns = time.time_ns()
             n = int(seconds * rate)
             period = 1.0 / rate
             t0 = time.monotonic()
@@ -814,11 +830,10 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
             _stop([rec], timeout_s=20.0)
-        info = bag_info(bag)
-        topics = info.topics
+        logged = logged_since(bag, names, start_ns)
         # per topic, capped at what was published here (the recorder's own /diagnostics
         # share that topic)
-        got = {t: min(n, topics[t].count if t in topics else 0) for t in names}
+        got = {t: min(n, logged[t]) for t in names}
         recorded = sum(got.values())
         published = n * len(names)
         row = {'rate_hz_per_topic': rate, 'topics': len(names),
@@ -833,6 +848,24 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             break
         best = row['msgs_per_s']
     return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best}
+
+
+def logged_since(bag: Path, topics: Sequence[str], start_ns: int) -> Dict[str, int]:
+    """
+    Count the messages of ``topics`` in ``bag`` logged at or after ``start_ns``.
+
+    ``start_ns`` is wall-clock time: a recorder's log time is when it received a message.
+    """
+    from ..recording.reader import iter_messages
+
+    counts = dict.fromkeys(topics, 0)
+    try:
+        for _schema, channel, message in iter_messages(bag, topics=topics):
+            if message.log_time >= start_ns and channel.topic in counts:
+                counts[channel.topic] += 1
+    except FileNotFoundError:
+        pass                                # no bag: nothing was recorded
+    return counts
 
 
 def _recorder_dropped(log: Path):
