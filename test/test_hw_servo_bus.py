@@ -70,10 +70,14 @@ def test_missing_calibration_is_a_clear_error(robot):
 
 def test_torque_supervisor_timeout_latch_and_enable():
     s = sb.TorqueSupervisor(0.1)
-    assert s.state == sb.ARMED and not s.tick(0)
+    assert s.state == sb.ARMED and not s.tick(0) and s.first_latch_mono_ns is None
     s.command(0)
     assert s.tick(100 * MS)  # exactly at the timeout: still on
+    before = time.monotonic_ns()
     assert not s.tick(101 * MS) and s.state == sb.LATCHED and s.reason == 'command timeout'
+    # when it latched, on this host's monotonic clock (a run tells its stop's latch by it)
+    first = s.first_latch_mono_ns
+    assert before <= first <= time.monotonic_ns()
     s.command(102 * MS)  # commands do not clear a latch
     assert not s.tick(103 * MS)
     ok, msg = s.enable()
@@ -83,6 +87,7 @@ def test_torque_supervisor_timeout_latch_and_enable():
     s.latch('estop')
     s.latch('hardware error on id 3')
     assert s.reason == 'estop; hardware error on id 3' and s.latches == 2
+    assert s.first_latch_mono_ns == first   # the first latch's time, kept
 
 
 def test_supervisor_without_auto_enable_waits():

@@ -4,8 +4,10 @@ import os
 from pathlib import Path
 import subprocess
 import sys
+import time
 
 import numpy as np
+import pytest
 
 from trampoline_quadruped.core.kinematics import LegKinematics
 from trampoline_quadruped.core.robot import load_robot_config
@@ -44,6 +46,8 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
         # The controller ran on the IMU's ticks and the feet's contacts...
         assert s['samples'] > 200, s
         assert s['safe_stance'] is False, s['safe_reason']
+        # ...and the servo driver never turned the torque off while it ran
+        assert s['torque_latches'] == 0, s['torque_reason']
         assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int)
         # ...and its stance command reached every servo as goal ticks via IK + calibration.
         robot = load_robot_config()
@@ -72,5 +76,58 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
                   for v in st.values if v.key == 'tapped_topics']
         assert tapped and min(tapped) >= 8, tapped
     finally:
+        for dev in (imu, feet, bus):
+            dev.close()
+
+
+@pytest.mark.parametrize('layout', [[], ['--separate-processes']], ids=['one', 'separate'])
+def test_a_torque_latch_during_the_run_is_in_its_summary(tmp_path, ros_context, layout):
+    # The servo driver's own latch (torque off until ~/enable) stops the robot as the
+    # mux's safe stance does: the summary reports it (the bench counts it as a latch).
+    # Here an estop, called on the driver's service while the run goes on.
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    imu = ImuSimulator(200.0).start()
+    feet = FootSwitchSimulator(1000.0).start()
+    bus = ServoBusSimulator().start()
+    feet.pressed[:] = True
+    ports = tmp_path / 'ports.yaml'
+    write_ports_yaml(ports, imu, feet, bus)
+    summary = tmp_path / 'hw.json'
+    stand = tmp_path / 'stand.yaml'
+    stand.write_text('/**:\n  ros__parameters: {gait: stand}\n'
+                     'foot_mux:\n  ros__parameters: {stale_timeout: 0.5, '
+                     'contacts_timeout: 0.5}\n')
+    node = rclpy.create_node('estop_caller', context=ros_context)
+    run = subprocess.Popen(
+        [str(EXE), 'run', '--mode', 'hardware', '--params',
+         str(ROOT / 'config' / 'hardware.yaml'), '--params', str(ports), '--params',
+         str(ROOT / 'config' / 'hopping.yaml'), '--params', str(stand), '--duration', '6',
+         '--quiet', '--summary-json', str(summary), *layout],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=dict(os.environ))
+    try:
+        client = node.create_client(Trigger, '/servo_bus_driver/estop')
+        end = time.monotonic() + 60.0
+        while not client.service_is_ready() and time.monotonic() < end:
+            time.sleep(0.1)
+        assert client.service_is_ready(), 'no /servo_bus_driver/estop'
+        executor = SingleThreadedExecutor(context=ros_context)
+        executor.add_node(node)
+        future = client.call_async(Trigger.Request())
+        executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.result() is not None and future.result().success
+        out, _ = run.communicate(timeout=120)
+        assert run.returncode == 0, out
+        s = json.loads(summary.read_text())
+        assert s['torque_latches'] == 1 and s['torque_reason'] == 'estop', s
+        assert s['safe_stance'] is False, s['safe_reason']
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+        node.destroy_node()
         for dev in (imu, feet, bus):
             dev.close()

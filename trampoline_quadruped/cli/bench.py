@@ -659,7 +659,12 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'ticks_all': ticks_all, 'late_ticks_all': late_all,
             'late_pct_all': round(100.0 * late_all / ticks_all, 3) if ticks_all else None,
             'late_tick_mono_ns': s.get('late_tick_mono_ns'),
-            'latches': int(bool(s.get('safe_stance'))), 'latch_reason': s.get('safe_reason'),
+            # the safety stack's latches: the mux's safe stance and the servo driver's
+            # torque off (either stops the robot); the cause below is the mux's
+            'latches': int(bool(s.get('safe_stance'))) + int(s.get('torque_latches') or 0),
+            'torque_latches': s.get('torque_latches'), 'torque_reason': s.get('torque_reason'),
+            'latch_reason': s.get('safe_reason') or (
+                f"torque off: {s.get('torque_reason')}" if s.get('torque_latches') else ''),
             'latch_mono_ns': s.get('safe_since_mono_ns'),
             'mux_stalls': s.get('mux_stalls'), 'mux_stale_averted': s.get('mux_stale_averted'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),

@@ -375,6 +375,12 @@ def _extra_in_process(nodes, t_wall0) -> dict:
                      late_steps=int(bridge.late_steps),
                      sim_ticks=int(bridge.ticks), tipped_truth=bool(bridge.tipped),
                      sim_time_s=float(bridge.sim_time_s))
+    servo = nodes.get('servo_bus_driver')
+    if servo is not None:
+        # the servo driver's own latch (torque off: a command timeout, the bus silent, a
+        # hardware error), which stops the robot as the mux's safe stance does
+        extra.update(torque_latches=int(servo.supervisor.latches),
+                     torque_reason=servo.supervisor.reason)
     mux = nodes['foot_mux']
     extra.update(late_ticks=int(mux.assembler.counters['late_ticks']),
                  safe_stance=bool(mux.core.latched), safe_reason=mux.core.reason,
@@ -571,6 +577,16 @@ def _run_processes(args, files: List[str]) -> int:
         since = int(float(since)) if since else None
         if 'safe_stance' in extra:
             extra['safe_stance'] = _latched_in_run(extra['safe_stance'], since, stop_ns)
+        latches = monitor.diag_value('servo_bus_driver', 'torque_latches')
+        if latches is not None:
+            # as the mux's: a latch at or after the stop (the IMU and the mux stop before
+            # the servo driver: no command for its timeout) is the stop's
+            first = monitor.diag_value('servo_bus_driver', 'torque_first_latch_mono_ns')
+            first = int(float(first)) if first else None
+            extra['torque_latches'] = (int(float(latches)) if _latched_in_run(
+                float(latches) > 0, first, stop_ns) else 0)
+            extra['torque_reason'] = (monitor.diag_value('servo_bus_driver', 'latch_reason')
+                                      or '') if extra['torque_latches'] else ''
         if extra.get('safe_stance'):
             # the reason, as in one process: foot_mux's ERROR message says it
             message = monitor.diag_value('foot_mux', '_message') or ''

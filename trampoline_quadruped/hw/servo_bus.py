@@ -12,6 +12,7 @@ the servo's range. Joint order is ``JOINT_NAMES`` (LF_HAA, LF_HFE, LF_KFE, RF_..
 from dataclasses import dataclass, field
 import math
 import struct
+import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -236,6 +237,9 @@ class TorqueSupervisor:
         self.reason = '' if auto_enable else 'waiting for enable'
         self.last_command_ns: Optional[int] = None
         self.latches = 0
+        #: when the first latch came, on this host's ``time.monotonic_ns()`` (whatever the
+        #: clock passed in): a run tells a latch of its own from one of its stop by it
+        self.first_latch_mono_ns: Optional[int] = None
 
     @property
     def torque_on(self) -> bool:
@@ -260,6 +264,8 @@ class TorqueSupervisor:
         if self.state != LATCHED:
             self.latches += 1
             self.reason = reason
+            if self.first_latch_mono_ns is None:
+                self.first_latch_mono_ns = time.monotonic_ns()
         elif reason not in self.reason:
             self.reason = f'{self.reason}; {reason}'
         self.state = LATCHED

@@ -342,6 +342,8 @@ class ServoBusDriver(Node):
         with self._lock:
             state, reason = self.supervisor.state, self.supervisor.reason
             values = dict(self.counters)
+            values['torque_latches'] = self.supervisor.latches
+            values['torque_first_latch_mono_ns'] = self.supervisor.first_latch_mono_ns or 0
             values['last_reject'] = self.last_reject
             values['last_hw_error'] = self.last_hw_error
         values.update({'torque': state, 'latch_reason': reason})
