@@ -2,6 +2,7 @@
 import json
 import os
 from pathlib import Path
+import signal
 import subprocess
 import sys
 import time
@@ -32,7 +33,8 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
     # device simulators in this process (CI once saw /foot_contacts 160 ms late here).
     stand.write_text('/**:\n  ros__parameters: {gait: stand}\n'
                      'foot_mux:\n  ros__parameters: {stale_timeout: 0.5, '
-                     'contacts_timeout: 0.5}\n')
+                     'contacts_timeout: 0.5}\n'
+                     'servo_bus_driver:\n  ros__parameters: {command_timeout: 0.5}\n')
     try:
         r = subprocess.run(
             [str(EXE), 'run', '--mode', 'hardware', '--params', str(ROOT / 'config' /
@@ -99,12 +101,13 @@ def test_a_torque_latch_during_the_run_is_in_its_summary(tmp_path, ros_context, 
     stand = tmp_path / 'stand.yaml'
     stand.write_text('/**:\n  ros__parameters: {gait: stand}\n'
                      'foot_mux:\n  ros__parameters: {stale_timeout: 0.5, '
-                     'contacts_timeout: 0.5}\n')
+                     'contacts_timeout: 0.5}\n'
+                     'servo_bus_driver:\n  ros__parameters: {command_timeout: 0.5}\n')
     node = rclpy.create_node('estop_caller', context=ros_context)
     run = subprocess.Popen(
         [str(EXE), 'run', '--mode', 'hardware', '--params',
          str(ROOT / 'config' / 'hardware.yaml'), '--params', str(ports), '--params',
-         str(ROOT / 'config' / 'hopping.yaml'), '--params', str(stand), '--duration', '6',
+         str(ROOT / 'config' / 'hopping.yaml'), '--params', str(stand), '--duration', '60',
          '--quiet', '--summary-json', str(summary), *layout],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=dict(os.environ))
@@ -119,6 +122,8 @@ def test_a_torque_latch_during_the_run_is_in_its_summary(tmp_path, ros_context, 
         future = client.call_async(Trigger.Request())
         executor.spin_until_future_complete(future, timeout_sec=10.0)
         assert future.result() is not None and future.result().success
+        time.sleep(1.5)                     # its status after the latch, then the stop
+        run.send_signal(signal.SIGINT)      # Ctrl-C: a clean stop and the summary
         out, _ = run.communicate(timeout=120)
         assert run.returncode == 0, out
         s = json.loads(summary.read_text())

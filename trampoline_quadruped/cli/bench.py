@@ -399,11 +399,17 @@ def _latency(kind: str, layout: str, seconds: float, tmp: Path, progress: Progre
         source.active = False
         cpu_self = 100.0 * (time.process_time() - c0) / seconds
         cpu_procs = cpu.stop()
-        # the last samples on their way; a mux in its own process reports its late ticks
-        # on /diagnostics (1 Hz), so wait for its next status
-        tail = time.monotonic() + (1.5 if procs and kind == 'controller' else 0.3)
-        while time.monotonic() < tail:
+        # the last samples on their way (until every sent one came, at most 1.5 s: one held
+        # up at the window's end is its worst); a mux in its own process reports its late
+        # ticks on /diagnostics (1 Hz), so wait for its next status
+        t_end = time.monotonic()
+        need = 1.5 if procs and kind == 'controller' else 0.3
+        sent = list(source.sent)
+        while time.monotonic() < t_end + 1.5:
             spinner.spin()
+            if time.monotonic() >= t_end + need and all(
+                    s in sink.latency_ns for s in sent[-50:]):
+                break
         late1 = late()
         _stop([probe])
         machine = json.loads(probe_json.read_text()) if probe_json.exists() else None
@@ -659,9 +665,10 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'ticks_all': ticks_all, 'late_ticks_all': late_all,
             'late_pct_all': round(100.0 * late_all / ticks_all, 3) if ticks_all else None,
             'late_tick_mono_ns': s.get('late_tick_mono_ns'),
-            # the safety stack's latches: the mux's safe stance and the servo driver's
-            # torque off (either stops the robot); the cause below is the mux's
-            'latches': int(bool(s.get('safe_stance'))) + int(s.get('torque_latches') or 0),
+            # whether the safety stack latched: the mux's safe stance or the servo driver's
+            # torque off (either stops the robot; one stall can cause both); the cause
+            # below is the mux's
+            'latches': int(bool(s.get('safe_stance')) or bool(s.get('torque_latches'))),
             'torque_latches': s.get('torque_latches'), 'torque_reason': s.get('torque_reason'),
             'latch_reason': s.get('safe_reason') or (
                 f"torque off: {s.get('torque_reason')}" if s.get('torque_latches') else ''),
@@ -857,16 +864,21 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
 
 def logged_since(bag: Path, topics: Sequence[str], start_ns: int) -> Dict[str, int]:
     """
-    Count the messages of ``topics`` in ``bag`` logged at or after ``start_ns``.
+    Count the messages of ``topics`` in ``bag`` published at or after ``start_ns``.
 
-    ``start_ns`` is wall-clock time: a recorder's log time is when it received a message.
+    ``start_ns`` is wall-clock time, as the publish time a recorder logs (the middleware's
+    source timestamp; the log time, when it received the message, where that is 0).
     """
     from ..recording.reader import iter_messages
 
     counts = dict.fromkeys(topics, 0)
     try:
         for _schema, channel, message in iter_messages(bag, topics=topics):
-            if message.log_time >= start_ns and channel.topic in counts:
+            # the publisher's own stamp (this host's wall clock; the log time where the
+            # middleware gave none): a transient-local or repaired warm-up sample that
+            # reached the recorder after the start is not the window's
+            sent = message.publish_time or message.log_time
+            if sent >= start_ns and channel.topic in counts:
                 counts[channel.topic] += 1
     except FileNotFoundError:
         pass                                # no bag: nothing was recorded

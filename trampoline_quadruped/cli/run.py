@@ -379,8 +379,9 @@ def _extra_in_process(nodes, t_wall0) -> dict:
     if servo is not None:
         # the servo driver's own latch (torque off: a command timeout, the bus silent, a
         # hardware error), which stops the robot as the mux's safe stance does
-        extra.update(torque_latches=int(servo.supervisor.latches),
-                     torque_reason=servo.supervisor.reason)
+        latches = int(servo.supervisor.latches)
+        extra.update(torque_latches=latches,
+                     torque_reason=servo.supervisor.reason if latches else '')
     mux = nodes['foot_mux']
     extra.update(late_ticks=int(mux.assembler.counters['late_ticks']),
                  safe_stance=bool(mux.core.latched), safe_reason=mux.core.reason,
@@ -457,6 +458,8 @@ def _report(args, summary: dict) -> int:
         print(f'  {label:24s} {_fmt(value):>18s}   {paper}')
     if summary.get('safe_stance'):
         print(f'  SAFE STANCE latched: {summary.get("safe_reason")}')
+    if summary.get('torque_latches'):
+        print(f'  TORQUE OFF latched: {summary.get("torque_reason")}')
     if args.summary_json:
         Path(args.summary_json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.summary_json).write_text(json.dumps(summary, indent=2, sort_keys=True))
@@ -579,8 +582,10 @@ def _run_processes(args, files: List[str]) -> int:
             extra['safe_stance'] = _latched_in_run(extra['safe_stance'], since, stop_ns)
         latches = monitor.diag_value('servo_bus_driver', 'torque_latches')
         if latches is not None:
-            # as the mux's: a latch at or after the stop (the IMU and the mux stop before
-            # the servo driver: no command for its timeout) is the stop's
+            # as the mux's: a latch at or after the stop is the stop's (the drivers stop as
+            # one group, the IMU's may go first, and then no command comes for the servo
+            # driver's timeout). Only the first latch's time is known: a latch in the run,
+            # an ~/enable and one at the stop count as in the run
             first = monitor.diag_value('servo_bus_driver', 'torque_first_latch_mono_ns')
             first = int(float(first)) if first else None
             extra['torque_latches'] = (int(float(latches)) if _latched_in_run(
