@@ -19,22 +19,33 @@ ROOT = Path(__file__).resolve().parents[1]
 EXE = Path(sys.executable).parent / 'trampoline'
 
 
-def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
+def _standing_devices(tmp_path):
+    """
+    Start the simulated devices, the feet pressed (standing on the bed).
+
+    :returns: ``(imu, feet, bus, ports, stand, summary)``: the ports file, a parameter
+        file that stands still with lenient timeouts, and where the summary goes.
+    """
     imu = ImuSimulator(200.0).start()
     feet = FootSwitchSimulator(1000.0).start()
     bus = ServoBusSimulator().start()
-    feet.pressed[:] = True                      # standing on the bed
+    feet.pressed[:] = True
     ports = tmp_path / 'ports.yaml'
     write_ports_yaml(ports, imu, feet, bus)
-    summary = tmp_path / 'hw.json'
     stand = tmp_path / 'stand.yaml'
-    # Standing still; lenient stale timeouts (the generators' and /foot_contacts'): this
-    # test checks the wiring, not the timing of a 2-core machine that also runs the three
-    # device simulators in this process (CI once saw /foot_contacts 160 ms late here).
+    # Standing still; lenient stale timeouts (the generators', /foot_contacts' and the
+    # servo driver's command timeout): these tests check the wiring, not the timing of a
+    # 2-core machine that also runs the three device simulators in this process (CI once
+    # saw /foot_contacts 160 ms late here).
     stand.write_text('/**:\n  ros__parameters: {gait: stand}\n'
                      'foot_mux:\n  ros__parameters: {stale_timeout: 0.5, '
                      'contacts_timeout: 0.5}\n'
                      'servo_bus_driver:\n  ros__parameters: {command_timeout: 0.5}\n')
+    return imu, feet, bus, ports, stand, tmp_path / 'hw.json'
+
+
+def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
+    imu, feet, bus, ports, stand, summary = _standing_devices(tmp_path)
     try:
         r = subprocess.run(
             [str(EXE), 'run', '--mode', 'hardware', '--params', str(ROOT / 'config' /
@@ -91,18 +102,7 @@ def test_a_torque_latch_during_the_run_is_in_its_summary(tmp_path, ros_context, 
     from rclpy.executors import SingleThreadedExecutor
     from std_srvs.srv import Trigger
 
-    imu = ImuSimulator(200.0).start()
-    feet = FootSwitchSimulator(1000.0).start()
-    bus = ServoBusSimulator().start()
-    feet.pressed[:] = True
-    ports = tmp_path / 'ports.yaml'
-    write_ports_yaml(ports, imu, feet, bus)
-    summary = tmp_path / 'hw.json'
-    stand = tmp_path / 'stand.yaml'
-    stand.write_text('/**:\n  ros__parameters: {gait: stand}\n'
-                     'foot_mux:\n  ros__parameters: {stale_timeout: 0.5, '
-                     'contacts_timeout: 0.5}\n'
-                     'servo_bus_driver:\n  ros__parameters: {command_timeout: 0.5}\n')
+    imu, feet, bus, ports, stand, summary = _standing_devices(tmp_path)
     node = rclpy.create_node('estop_caller', context=ros_context)
     run = subprocess.Popen(
         [str(EXE), 'run', '--mode', 'hardware', '--params',
