@@ -146,9 +146,10 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     assert bench._recorder_dropped(tmp_path / 'no.log') is None
 
 
-def test_the_recorder_counts_only_what_it_logged_in_the_window(tmp_path):
-    # the warm-up before a rate's window is recorded too; only what the recorder logged
-    # from the window's start counts, per topic, and a missing bag is nothing recorded
+def test_the_recorder_counts_only_what_was_published_in_the_window(tmp_path):
+    # the warm-up before a rate's window is recorded too; only what was published from
+    # the window's start counts (the publish time; the log time where there is none), per
+    # topic, and a missing bag is nothing recorded
     from geometry_msgs.msg import Twist
     from rclpy.serialization import serialize_message
 
@@ -161,10 +162,13 @@ def test_the_recorder_counts_only_what_it_logged_in_the_window(tmp_path):
         w.add_topic(TopicInfo(topic, 'geometry_msgs/msg/Twist',
                               defs.full_text('geometry_msgs/msg/Twist')))
     data = serialize_message(Twist())
-    for t in range(10):                     # log times 0..9 s
+    for t in range(10):                     # log times 0..9 s, no publish time given
         w.push('/cmd_vel', t * 1_000_000_000, data)
         if t % 2:
             w.push('/sim/push', t * 1_000_000_000, data)
+    # a warm-up sample sent at 3 s that reached the recorder at 5 s (transient-local
+    # history to a late match, a repair) is not the window's
+    w.push('/sim/push', 5_000_000_000, data, send_ns=3_000_000_000)
     w.close()
     got = bench.logged_since(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
                              4_000_000_000)

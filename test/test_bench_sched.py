@@ -76,11 +76,7 @@ def test_the_probe_ends_on_sigint_and_still_writes_its_result(tmp_path):
     out = tmp_path / 'p.json'
     p = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
                           '--seconds', '60', '--json', str(out)])
-    end = time.monotonic() + 60.0           # its handler is in place once it has forked
-    while len(bench._descendants(p.pid)) < 1 + len(os.sched_getaffinity(0)) \
-            and time.monotonic() < end:
-        time.sleep(0.1)
-    time.sleep(0.5)
+    _wait_until_forked(p.pid)               # its handler is in place once it has forked
     p.send_signal(signal.SIGINT)
     assert p.wait(20) == 0
     r = json.loads(out.read_text())
@@ -88,6 +84,16 @@ def test_the_probe_ends_on_sigint_and_still_writes_its_result(tmp_path):
     bad = subprocess.run([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
                           '--seconds', '0'], capture_output=True, text=True)
     assert bad.returncode == 2 and 'must be > 0' in bad.stderr
+
+
+def _wait_until_forked(pid: int) -> int:
+    """Wait (at most 60 s) until the probe ``pid`` has forked one process per CPU."""
+    n = len(os.sched_getaffinity(0))
+    end = time.monotonic() + 60.0
+    while len(bench._descendants(pid)) < 1 + n and time.monotonic() < end:
+        time.sleep(0.1)
+    time.sleep(0.5)
+    return n
 
 
 def test_each_cpu_is_probed_by_a_process_pinned_to_it():
@@ -115,11 +121,7 @@ def test_a_sigint_to_the_probes_group_ends_every_cpus_probe_and_leaves_none(tmp_
     p = subprocess.Popen([sys.executable, '-m', 'trampoline_quadruped.cli.bench_sched',
                           '--seconds', '120', '--period-ms', '2', '--json', str(out)],
                          start_new_session=True)
-    n = len(os.sched_getaffinity(0))
-    end = time.monotonic() + 60.0
-    while len(bench._descendants(p.pid)) < 1 + n and time.monotonic() < end:
-        time.sleep(0.1)
-    time.sleep(0.5)
+    n = _wait_until_forked(p.pid)
     os.killpg(p.pid, signal.SIGINT)
     assert p.wait(30) == 0
     r = json.loads(out.read_text())
@@ -143,11 +145,7 @@ def test_the_probe_ends_when_whoever_started_it_is_killed(tmp_path):
         'print(p.pid, flush=True)\n'
         'time.sleep(120)\n')], stdout=subprocess.PIPE, text=True, start_new_session=True)
     probe_pid = int(starter.stdout.readline())
-    n = len(os.sched_getaffinity(0))
-    end = time.monotonic() + 60.0
-    while len(bench._descendants(probe_pid)) < 1 + n and time.monotonic() < end:
-        time.sleep(0.1)
-    time.sleep(0.5)
+    n = _wait_until_forked(probe_pid)
     starter.kill()                              # no SIGINT: it just dies
     starter.wait(10)
     end = time.monotonic() + 30.0

@@ -35,7 +35,7 @@ import sys
 import tempfile
 import termios
 import time
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 from .bench_sched import after_stall, machine_stall_near
 
@@ -88,7 +88,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         'bench', help='measure the control tick against a bare rclpy baseline',
         description=__doc__.split('\n')[1])
-    p.add_argument('--quick', action='store_true', help='short runs (under 2 minutes)')
+    p.add_argument('--quick', action='store_true',
+                   help='short runs (about 2 minutes: 96-126 s on a 2-core VM)')
     p.add_argument('--json', metavar='PATH', help='write every figure as JSON (- = standard '
                    'output)')
     p.add_argument('--markdown', metavar='PATH',
@@ -152,12 +153,23 @@ def _stats_ms(values_ns: Sequence[float], quantiles: Sequence[float] = (50, 99)
             'max_ms': round(float(v.max()), 3)}
 
 
+def _stat(path: str) -> Tuple[str, List[str]]:
+    """
+    Read a ``/proc/.../stat`` file: (the name, the fields after it).
+
+    The fields are counted from the state (``fields[1]`` the parent's pid, ``[11]`` and
+    ``[12]`` utime and stime in clock ticks). Raises OSError when the task is gone.
+    """
+    with open(path) as f:
+        head, tail = f.read().rsplit(')', 1)
+    return head.split('(', 1)[1], tail.split()
+
+
 def cpu_ticks(pid: int, tid: Optional[int] = None) -> Optional[int]:
     """Return utime + stime (clock ticks) of process ``pid`` or its thread ``tid``; None: gone."""
     path = f'/proc/{pid}/stat' if tid is None else f'/proc/{pid}/task/{tid}/stat'
     try:
-        with open(path) as f:
-            fields = f.read().rsplit(')', 1)[1].split()
+        fields = _stat(path)[1]
         return int(fields[11]) + int(fields[12])
     except (OSError, IndexError, ValueError):
         return None
@@ -175,10 +187,7 @@ def thread_stats(pid: int) -> Dict[int, tuple]:
     base = f'/proc/{pid}/task'
     for tid in os.listdir(base):
         try:
-            with open(f'{base}/{tid}/stat') as f:
-                head, tail = f.read().rsplit(')', 1)
-            fields = tail.split()
-            name = head.split('(', 1)[1]
+            name, fields = _stat(f'{base}/{tid}/stat')
             switches = 0
             with open(f'{base}/{tid}/status') as f:
                 for line in f:
@@ -202,8 +211,7 @@ def _descendants(pid: int) -> List[int]:
     for d in os.listdir('/proc'):
         if d.isdigit():
             try:
-                with open(f'/proc/{d}/stat') as f:
-                    parent[int(d)] = int(f.read().rsplit(')', 1)[1].split()[1])
+                parent[int(d)] = int(_stat(f'/proc/{d}/stat')[1][1])
             except (OSError, IndexError, ValueError):
                 pass
     out, todo = [], [pid]
@@ -244,9 +252,7 @@ class CpuSampler:
         self.t_a = 0.0
 
     def start(self) -> None:
-        skip = set(self.exclude)
-        for p in self.exclude:
-            skip.update(_descendants(p))
+        skip = {d for p in self.exclude for d in _descendants(p)}   # each p among them
         self.a = {p: t for p in _descendants(self.pid)
                   if p not in skip and (t := cpu_ticks(p)) is not None}
         self.t_a = time.monotonic()
