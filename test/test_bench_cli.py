@@ -134,22 +134,27 @@ def test_the_worst_sample_is_put_down_to_the_source_or_the_machine():
 
 
 def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
-    # the real recorder process at one low rate: every loss is put on its topic, and the
-    # recorder's own dropped count (its last log line) tells its writer from the middleware
-    monkeypatch.setattr(bench, 'RECORDER_RATES_HZ', (50.0,))
+    # the real recorder process, one for two low rates in turn: each rate's window is
+    # counted apart in the one bag, every loss is put on its topic, and the recorder's own
+    # dropped count (its last log line) tells its writer from the middleware
+    monkeypatch.setattr(bench, 'RECORDER_RATES_HZ', (50.0, 100.0))
     out = bench._recorder(1.0, tmp_path, bench.Progress(1))
-    (row,) = out['runs']
-    assert row['published'] == 50 * row['topics'] and row['topics'] >= 10
-    # 750 msg/s for a second: far below what it keeps (12000 msg/s on the machines here)
-    assert row['lost'] == 0 and row['lost_by_topic'] == {}, row
-    assert row['recorder_dropped'] == 0, (tmp_path / 'rec-50.log').read_text()
+    slow, fast = out['runs']
+    assert slow['published'] == 50 * slow['topics'] and slow['topics'] >= 10
+    assert fast['published'] == 100 * fast['topics']
+    # 1500 msg/s for a second: far below what it keeps (12000 msg/s on the machines here)
+    for row in (slow, fast):
+        assert row['lost'] == 0 and row['lost_by_topic'] == {}, row
+        assert row['recorded'] == row['published'], row
+    assert fast['recorder_dropped'] == 0, (tmp_path / 'rec.log').read_text()
+    assert out['max_lossless_msgs_per_s'] == fast['msgs_per_s']
     assert bench._recorder_dropped(tmp_path / 'no.log') is None
 
 
 def test_the_recorder_counts_only_what_was_published_in_the_window(tmp_path):
-    # the warm-up before a rate's window is recorded too; only what was published from
-    # the window's start counts (the publish time; the log time where there is none), per
-    # topic, and a missing bag is nothing recorded
+    # the warm-up before the first window and the gaps between them are recorded too;
+    # only what was published in a window counts for it (the publish time; the log time
+    # where there is none), per topic, and a missing bag is nothing recorded
     from geometry_msgs.msg import Twist
     from rclpy.serialization import serialize_message
 
@@ -170,10 +175,13 @@ def test_the_recorder_counts_only_what_was_published_in_the_window(tmp_path):
     # history to a late match, a repair) is not the window's
     w.push('/sim/push', 5_000_000_000, data, send_ns=3_000_000_000)
     w.close()
-    got = bench.logged_since(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
-                             4_000_000_000)
-    assert got == {'/cmd_vel': 6, '/sim/push': 3, '/x': 0}
-    assert bench.logged_since(tmp_path / 'none.mcap', ['/cmd_vel'], 0) == {'/cmd_vel': 0}
+    got = bench.logged_in_windows(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
+                                  [(4_000_000_000, 6_000_000_000),
+                                   (8_000_000_000, 20_000_000_000)])
+    assert got == [{'/cmd_vel': 3, '/sim/push': 1, '/x': 0},
+                   {'/cmd_vel': 2, '/sim/push': 1, '/x': 0}]
+    assert bench.logged_in_windows(tmp_path / 'none.mcap', ['/cmd_vel'],
+                                   [(0, 1)]) == [{'/cmd_vel': 0}]
 
 
 def test_the_machine_names_its_cpu_generation():

@@ -786,53 +786,61 @@ def _physics(seconds: float) -> dict:
 
 
 # -- e: recorder ---------------------------------------------------------------------------
+#: quiet time after each rate's window: the recorder catches up before the next rate
+RECORDER_GAP_S = 0.5
+
+
 def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
-    """Highest per-topic rate on every contract topic that the recorder keeps whole."""
+    """
+    Highest per-topic rate on every contract topic that the recorder keeps whole.
+
+    One recorder process takes every rate in turn (one start-up, one matching, one
+    warm-up); each rate is a window of publish times, counted apart in the one bag.
+    """
     import rclpy
     from rclpy.qos import QoSProfile
 
     from ..ros import qos as contract
 
-    results = []
-    best = None
-    for rate in RECORDER_RATES_HZ:
-        bag = tmp / f'rec-{int(rate)}.mcap'
-        rec = _spawn([sys.executable, '-m', 'trampoline_quadruped.nodes.mcap_recorder',
-                      '--ros-args', '-p', f'output:={bag}', '-p', 'max_duration:=0.0'],
-                     tmp / f'rec-{int(rate)}.log')
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        node = rclpy.create_node('bench_recorder_source', context=ctx)
-        try:
-            pubs = []
-            for topic, (typ, prof) in contract.CONTRACT.items():
-                try:
-                    cls = _msg_class(typ)
-                except ImportError:
-                    continue                    # tf2_msgs is not on PyPI
-                qos = QoSProfile(depth=5000, reliability=prof.reliability,
-                                 durability=prof.durability)
-                pubs.append((node.create_publisher(cls, topic, qos), _sample(cls)))
-            # the topics published here only: without tf2_msgs (the PyPI wheels) nothing
-            # subscribes /tf, and waiting for it cost 30 s a rate
-            names = [p.topic_name for p, _ in pubs]
-            end = time.monotonic() + 30.0
-            while time.monotonic() < end and not all(
-                    node.count_subscribers(t) > 0 for t in names):
-                progress.show(f'recorder: waiting for it to subscribe ({rate:.0f} Hz)')
-                time.sleep(0.1)
-            # a warm-up of 1 s at 20 Hz a topic, not counted: the recorder's side of the
-            # matching can lag the side seen here (a fixed 1 s wait before the window lost
-            # the window's first 0.5 s of some topics at the first rate on a slow machine),
-            # and the first send to its port opens it (a 333 ms health check at times)
-            for _ in range(20):
-                for pub, msg in pubs:
-                    pub.publish(msg)
-                time.sleep(0.05)
-            time.sleep(0.2)
-            start_ns = time.time_ns()
+    bag = tmp / 'rec.mcap'
+    log = tmp / 'rec.log'
+    rec = _spawn([sys.executable, '-m', 'trampoline_quadruped.nodes.mcap_recorder',
+                  '--ros-args', '-p', f'output:={bag}', '-p', 'max_duration:=0.0'], log)
+    windows = []                            # (rate, start_ns, end_ns, per topic, msg/s)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('bench_recorder_source', context=ctx)
+    try:
+        pubs = []
+        for topic, (typ, prof) in contract.CONTRACT.items():
+            try:
+                cls = _msg_class(typ)
+            except ImportError:
+                continue                    # tf2_msgs is not on PyPI
+            qos = QoSProfile(depth=5000, reliability=prof.reliability,
+                             durability=prof.durability)
+            pubs.append((node.create_publisher(cls, topic, qos), _sample(cls)))
+        # the topics published here only: without tf2_msgs (the PyPI wheels) nothing
+        # subscribes /tf, and waiting for it cost 30 s a rate
+        names = [p.topic_name for p, _ in pubs]
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end and not all(
+                node.count_subscribers(t) > 0 for t in names):
+            progress.show('recorder: waiting for it to subscribe')
+            time.sleep(0.1)
+        # a warm-up of 1 s at 20 Hz a topic, not counted: the recorder's side of the
+        # matching can lag the side seen here (a fixed 1 s wait before the window lost
+        # the window's first 0.5 s of some topics at the first rate on a slow machine),
+        # and the first send to its port opens it (a 333 ms health check at times)
+        for _ in range(20):
+            for pub, msg in pubs:
+                pub.publish(msg)
+            time.sleep(0.05)
+        time.sleep(0.2)
+        for rate in RECORDER_RATES_HZ:
             n = int(seconds * rate)
             period = 1.0 / rate
+            start_ns = time.time_ns()
             t0 = time.monotonic()
             for k in range(n):
                 for pub, msg in pubs:
@@ -843,12 +851,18 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                 if k % int(rate) == 0:
                     progress.show(f'recorder: {rate * len(pubs):.0f} msg/s')
             achieved = n * len(pubs) / (time.monotonic() - t0)
-            time.sleep(1.0)
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
-            _stop([rec], timeout_s=20.0)
-        logged = logged_since(bag, names, start_ns)
+            windows.append((rate, start_ns, time.time_ns(), n, achieved))
+            time.sleep(RECORDER_GAP_S)
+        time.sleep(1.0)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+        _stop([rec], timeout_s=20.0)
+    counts = logged_in_windows(bag, names, [(w[1], w[2]) for w in windows])
+    dropped = _recorder_dropped(log)
+    results = []
+    best = None
+    for (rate, _s, _e, n, achieved), logged in zip(windows, counts):
         # per topic, capped at what was published here (the recorder's own /diagnostics
         # share that topic)
         got = {t: min(n, logged[t]) for t in names}
@@ -858,34 +872,41 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                'msgs_per_s': round(achieved, 0), 'published': published,
                'recorded': recorded, 'lost': published - recorded,
                'lost_by_topic': {t: n - c for t, c in got.items() if c < n},
-               # the recorder's own count of what its writer dropped (a full queue, a
-               # write error): a loss beyond it was never delivered to the recorder
-               'recorder_dropped': _recorder_dropped(tmp / f'rec-{int(rate)}.log')}
+               # what the recorder's writer dropped (a full queue, a write error): a loss
+               # beyond it was never delivered to the recorder. Its count is the whole
+               # process's (its last log line); a window with no loss had none of them
+               'recorder_dropped': 0 if published == recorded else dropped}
         results.append(row)
         if row['lost'] > 0:
-            break
+            break                           # the rates after it ran on its backlog
         best = row['msgs_per_s']
+    if results and results[-1]['lost'] == 0:
+        results[-1]['recorder_dropped'] = dropped
     return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best}
 
 
-def logged_since(bag: Path, topics: Sequence[str], start_ns: int) -> Dict[str, int]:
+def logged_in_windows(bag: Path, topics: Sequence[str],
+                      windows: Sequence[Tuple[int, int]]) -> List[Dict[str, int]]:
     """
-    Count the messages of ``topics`` in ``bag`` published at or after ``start_ns``.
+    Count the messages of ``topics`` in ``bag`` published in each window [start, end] ns.
 
-    ``start_ns`` is wall-clock time, as the publish time a recorder logs (the middleware's
-    source timestamp; the log time, when it received the message, where that is 0).
+    The times are wall-clock, as the publish time a recorder logs (the middleware's source
+    timestamp; the log time, when it received the message, where that is 0). Returns one
+    count per topic for each window.
     """
     from ..recording.reader import iter_messages
 
-    counts = dict.fromkeys(topics, 0)
+    counts = [dict.fromkeys(topics, 0) for _ in windows]
     try:
         for _schema, channel, message in iter_messages(bag, topics=topics):
             # the publisher's own stamp (this host's wall clock; the log time where the
             # middleware gave none): a transient-local or repaired warm-up sample that
-            # reached the recorder after the start is not the window's
+            # reached the recorder in a window is not the window's
             sent = message.publish_time or message.log_time
-            if sent >= start_ns and channel.topic in counts:
-                counts[channel.topic] += 1
+            for (start, end), c in zip(windows, counts):
+                if start <= sent <= end and channel.topic in c:
+                    c[channel.topic] += 1
+                    break
     except FileNotFoundError:
         pass                                # no bag: nothing was recorded
     return counts
