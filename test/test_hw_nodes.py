@@ -394,6 +394,25 @@ def test_servo_feet_to_sync_write_and_joint_states(servo_graph):
     np.testing.assert_allclose(js.position, q_ref, atol=3e-3)
 
 
+def test_a_stall_of_the_bus_thread_is_counted(servo_graph):
+    # the bus thread held off its lock for 0.25 s (as a stalled process holds it off the
+    # CPU): its next tick comes that late, counted in stalls / max_stall_ms on the status
+    sim, g = servo_graph
+    robot = load_robot_config()
+    _stream(g, robot.nominal_stance, 0.3)
+    before = g.driver.counters['stalls']
+    with g.driver._lock:                    # noqa: SLF001 - the stall, from outside
+        time.sleep(0.25)
+    _stream(g, robot.nominal_stance, 0.2)
+    _level, _msg, values = g.driver._status()  # noqa: SLF001
+    assert values['stalls'] > before and values['max_stall_ms'] >= 200.0, values
+    # a latch it caused names the stall: the servos' Bus Watchdog (0.1 s) tripped ("bus
+    # silent"), or the command timeout saw it first (test_hw_servo_bus); the commands were
+    # held up behind the same lock
+    reason = g.driver.supervisor.reason
+    assert reason == '' or reason.startswith(('command timeout', 'bus silent')), reason
+
+
 def test_servo_command_timeout_latches_until_enable(servo_graph):
     sim, g = servo_graph
     robot = load_robot_config()
@@ -405,7 +424,8 @@ def test_servo_command_timeout_latches_until_enable(servo_graph):
           '(command_timeout 100 ms)')
     _stream(g, robot.nominal_stance, 0.3)  # commands alone do not re-enable
     assert not any(sim.torque.values())
-    assert g.driver.supervisor.reason == 'command timeout'
+    # (plain, or naming a stall of the bus thread itself on a loaded machine)
+    assert g.driver.supervisor.reason.startswith('command timeout')
     res = _call(g, 'enable')
     assert res.success and 'command timeout' in res.message
     _stream(g, robot.nominal_stance, 0.3)

@@ -90,6 +90,23 @@ def test_torque_supervisor_timeout_latch_and_enable():
     assert s.first_latch_mono_ns == first   # the first latch's time, kept
 
 
+def test_a_stall_of_the_caller_is_named_in_the_latch():
+    # the caller's own tick came this late: the servos went without a goal as long, so
+    # torque goes off all the same, but the reason says the driver stalled, not the
+    # controller; a gap shorter than the timeout is the commands' own timeout
+    s = sb.TorqueSupervisor(0.1)
+    s.command(0)
+    assert s.tick(5 * MS, 5 * MS) and s.tick(100 * MS, 95 * MS)
+    assert not s.tick(433 * MS, 333 * MS)
+    assert s.reason == 'command timeout (the bus thread itself stalled 333 ms)'
+    s = sb.TorqueSupervisor(0.1)
+    s.command(0)
+    assert not s.tick(150 * MS, 5 * MS) and s.reason == 'command timeout'
+    s = sb.TorqueSupervisor(0.1)
+    s.command(300 * MS)                     # a fresh command after the stall: no latch
+    assert s.tick(333 * MS, 333 * MS) and s.state == sb.ACTIVE
+
+
 def test_supervisor_without_auto_enable_waits():
     s = sb.TorqueSupervisor(0.1, auto_enable=False)
     s.command(0)

@@ -252,11 +252,22 @@ class TorqueSupervisor:
         self.last_command_ns = t_ns
         self.state = ACTIVE
 
-    def tick(self, t_ns: int) -> bool:
-        """Check the command timeout at ``t_ns``; returns ``torque_on``."""
+    def tick(self, t_ns: int, gap_ns: int = 0) -> bool:
+        """
+        Check the command timeout at ``t_ns``; returns ``torque_on``.
+
+        ``gap_ns``: how long since the caller's previous tick. A gap longer than the timeout
+        is a stall of the caller itself (its process or thread did not run): torque still
+        goes off, as the servos went that long without a goal and a Bus Watchdog as long as
+        the timeout tripped, but the reason says whose stall it was, not the controller's.
+        """
         if (self.state == ACTIVE and self.last_command_ns is not None
                 and t_ns - self.last_command_ns > self.timeout_ns):
-            self.latch('command timeout')
+            if gap_ns > self.timeout_ns:
+                self.latch(f'command timeout (the bus thread itself stalled '
+                           f'{gap_ns * 1e-6:.0f} ms)')
+            else:
+                self.latch('command timeout')
         return self.torque_on
 
     def latch(self, reason: str) -> None:

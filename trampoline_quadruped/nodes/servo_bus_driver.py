@@ -30,6 +30,9 @@ from ..ros.spin import run_node
 NAME = 'servo_bus_driver'
 #: a rebooting Dynamixel answers again after about this long (e-manual: REBOOT)
 REBOOT_WAIT_S = 0.5
+#: a bus tick later than this many periods after the previous one is a stall of this
+#: thread (counted in ``stalls``, the longest in ``max_stall_ms``), as foot_mux counts its own
+STALL_PERIODS = 2.0
 
 
 class ServoBusDriver(Node):
@@ -67,7 +70,10 @@ class ServoBusDriver(Node):
         self._connects = 0         # successful opens of the port (the first is the start)
         self.counters = {'commands': 0, 'rejected': 0, 'clamped': 0, 'sync_writes': 0,
                          'sync_reads': 0, 'missing_answers': 0, 'hw_errors': 0,
-                         'overruns': 0, 'ticks': 0, 'reboots': 0, 'bus_stalls': 0}
+                         'overruns': 0, 'ticks': 0, 'reboots': 0, 'bus_stalls': 0,
+                         'stalls': 0}
+        self.max_stall_ms = 0.0     # the bus thread's longest gap between two ticks
+        self._last_tick_ns = None
         self.last_reject = ''
         self.last_hw_error = ''
         n = len(self.map.ids)
@@ -230,14 +236,21 @@ class ServoBusDriver(Node):
                                         throttle_duration_sec=1.0)
 
     def _tick(self) -> None:
+        now = time.monotonic_ns()
+        last, self._last_tick_ns = self._last_tick_ns, now
+        gap = now - last if last is not None else 0
+        if gap > STALL_PERIODS * 1e9 / self.params.values['tick_rate']:
+            # this thread did not run for a while (its process stalled, or the machine):
+            # counted, and a command timeout it causes says so
+            self.counters['stalls'] += 1
+            self.max_stall_ms = max(self.max_stall_ms, gap * 1e-6)
         if not self.bus.transport.connected:
             if self._connects:
                 with self._lock:
                     self._latch_port_lost()
             return
-        now = time.monotonic_ns()
         with self._lock:
-            torque = self.supervisor.tick(now)
+            torque = self.supervisor.tick(now, gap)
             goal = self._goal if self._goal_new else None
             self._goal_new = False
             reboot, self._reboot_ids = self._reboot_ids, set()
@@ -342,6 +355,7 @@ class ServoBusDriver(Node):
         with self._lock:
             state, reason = self.supervisor.state, self.supervisor.reason
             values = dict(self.counters)
+            values['max_stall_ms'] = round(self.max_stall_ms, 1)
             values['torque_latches'] = self.supervisor.latches
             values['torque_first_latch_mono_ns'] = self.supervisor.first_latch_mono_ns or 0
             values['last_reject'] = self.last_reject
