@@ -61,6 +61,7 @@ def test_hardware_graph_from_one_yaml_drives_the_servo_bus(tmp_path):
         assert s['safe_stance'] is False, s['safe_reason']
         # ...and the servo driver never turned the torque off while it ran
         assert s['torque_latches'] == 0, s['torque_reason']
+        assert s['torque_latch_mono_ns'] is None, s
         assert isinstance(s['mux_stalls'], int) and isinstance(s['mux_stale_averted'], int)
         # ...and its stance command reached every servo as goal ticks via IK + calibration.
         robot = load_robot_config()
@@ -119,15 +120,19 @@ def test_a_torque_latch_during_the_run_is_in_its_summary(tmp_path, ros_context, 
         assert client.service_is_ready(), 'no /servo_bus_driver/estop'
         executor = SingleThreadedExecutor(context=ros_context)
         executor.add_node(node)
+        asked = time.monotonic_ns()
         future = client.call_async(Trigger.Request())
         executor.spin_until_future_complete(future, timeout_sec=10.0)
         assert future.result() is not None and future.result().success
+        answered = time.monotonic_ns()
         time.sleep(1.5)                     # its status after the latch, then the stop
         run.send_signal(signal.SIGINT)      # Ctrl-C: a clean stop and the summary
         out, _ = run.communicate(timeout=120)
         assert run.returncode == 0, out
         s = json.loads(summary.read_text())
         assert s['torque_latches'] == 1 and s['torque_reason'] == 'estop', s
+        # when it latched, on this host's monotonic clock: while the service was called
+        assert asked <= s['torque_latch_mono_ns'] <= answered, s
         assert s['safe_stance'] is False, s['safe_reason']
     finally:
         if run.poll() is None:

@@ -679,6 +679,8 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'latch_reason': s.get('safe_reason') or (
                 f"torque off: {s.get('torque_reason')}" if s.get('torque_latches') else ''),
             'latch_mono_ns': s.get('safe_since_mono_ns'),
+            # the servo driver's first latch, on the same clock (None without one)
+            'torque_latch_mono_ns': s.get('torque_latch_mono_ns'),
             'mux_stalls': s.get('mux_stalls'), 'mux_stale_averted': s.get('mux_stale_averted'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
             'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}

@@ -381,7 +381,8 @@ def _extra_in_process(nodes, t_wall0) -> dict:
         # hardware error), which stops the robot as the mux's safe stance does
         latches = int(servo.supervisor.latches)
         extra.update(torque_latches=latches,
-                     torque_reason=servo.supervisor.reason if latches else '')
+                     torque_reason=servo.supervisor.reason if latches else '',
+                     torque_latch_mono_ns=servo.supervisor.first_latch_mono_ns)
     mux = nodes['foot_mux']
     extra.update(late_ticks=int(mux.assembler.counters['late_ticks']),
                  safe_stance=bool(mux.core.latched), safe_reason=mux.core.reason,
@@ -592,6 +593,7 @@ def _run_processes(args, files: List[str]) -> int:
                 float(latches) > 0, first, stop_ns) else 0)
             extra['torque_reason'] = (monitor.diag_value('servo_bus_driver', 'latch_reason')
                                       or '') if extra['torque_latches'] else ''
+            extra['torque_latch_mono_ns'] = first if extra['torque_latches'] else None
         if extra.get('safe_stance'):
             # the reason, as in one process: foot_mux's ERROR message says it
             message = monitor.diag_value('foot_mux', '_message') or ''
