@@ -89,7 +89,7 @@ def register(subparsers) -> None:
         'bench', help='measure the control tick against a bare rclpy baseline',
         description=__doc__.split('\n')[1])
     p.add_argument('--quick', action='store_true',
-                   help='short runs (about 2 minutes: 96-126 s on a 2-core VM)')
+                   help='short runs (about 2 minutes: 108-112 s on a 2-core VM)')
     p.add_argument('--json', metavar='PATH', help='write every figure as JSON (- = standard '
                    'output)')
     p.add_argument('--markdown', metavar='PATH',

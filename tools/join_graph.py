@@ -1,0 +1,83 @@
+r"""
+Processes that join a running graph for a while and leave, as ``ros2 topic echo`` does.
+
+    .venv/bin/python tools/join_graph.py [--count 10] [--every 3] [--hold 1.5] [--after 12]
+
+Each join is a new process (a new DDS participant): a plain rclpy node that subscribes
+``/imu/data``, ``/joint_states`` and ``/foot_positions`` with the sensor-data QoS, spins for
+``--hold`` seconds and exits, printing how many messages it got. The joins start
+``--after`` seconds from now and come ``--every`` seconds apart. Beside a hardware run:
+
+    .venv/bin/python -m trampoline_quadruped.hw.simulators --ports-yaml PORTS &
+    .venv/bin/trampoline run --mode hardware --params config/hardware.yaml \
+        --params PORTS --params config/hopping.yaml --duration 60 \
+        [--separate-processes] --summary-json S.json &
+    .venv/bin/python tools/join_graph.py
+
+then read ``safe_stance`` / ``safe_reason`` and ``torque_latches`` / ``torque_reason`` in
+``S.json`` (docs/PERFORMANCE.md, "The 333 ms publish stall" and the section after it).
+Set ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and the run's ``ROS_DOMAIN_ID``. Asserts
+nothing.
+"""
+import argparse
+import subprocess
+import sys
+import time
+
+
+def join_once(hold_s: float) -> int:
+    """Join the graph for ``hold_s`` seconds; returns the messages received."""
+    import rclpy
+    from geometry_msgs.msg import PolygonStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import Imu, JointState
+
+    rclpy.init()
+    node = rclpy.create_node('graph_joiner')
+    got = [0]
+
+    def count(_msg) -> None:
+        got[0] += 1
+
+    for typ, topic in ((Imu, '/imu/data'), (JointState, '/joint_states'),
+                       (PolygonStamped, '/foot_positions')):
+        node.create_subscription(typ, topic, count, qos_profile_sensor_data)
+    end = time.monotonic() + hold_s
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    node.destroy_node()
+    rclpy.try_shutdown()
+    return got[0]
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
+    p.add_argument('--count', type=int, default=10, help='joins (default 10)')
+    p.add_argument('--every', type=float, default=3.0, metavar='S',
+                   help='seconds from one join to the next (default 3)')
+    p.add_argument('--hold', type=float, default=1.5, metavar='S',
+                   help='how long each joiner stays (default 1.5)')
+    p.add_argument('--after', type=float, default=12.0, metavar='S',
+                   help='seconds before the first join (default 12)')
+    p.add_argument('--once', action='store_true', help=argparse.SUPPRESS)
+    a = p.parse_args(argv)
+    if not all(x >= 0 for x in (a.every, a.hold, a.after)) or a.count < 0:
+        p.error('--count, --every, --hold and --after must be >= 0')
+    if a.once:
+        print(f'joiner got {join_once(a.hold)} messages', flush=True)
+        return 0
+    t0 = time.monotonic() + a.after
+    for k in range(a.count):
+        delay = t0 + k * a.every - time.monotonic()
+        if delay > 0:
+            time.sleep(delay)
+        start = time.monotonic_ns()
+        r = subprocess.run([sys.executable, __file__, '--once', '--hold', str(a.hold)],
+                           capture_output=True, text=True)
+        print(f'join {k} at monotonic {start}: {r.stdout.strip() or r.stderr.strip()}',
+              flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
