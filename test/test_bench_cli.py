@@ -304,3 +304,12 @@ def test_the_bare_floor_names_a_ports_file_without_ports(tmp_path):
 def test_the_hardware_cpu_is_put_over_its_bare_floor():
     r = {'hardware': {'one': {'cpu_graph_pct': 52.0, 'bare': {'cpu_pct': 13.0}}}}
     assert bench._ratios(r)['hardware_one_cpu_over_bare'] == 4.0
+
+
+def test_a_latch_is_timed_from_the_graphs_launch():
+    # the first of the mux's and the servo driver's latch, in seconds from the launch: a
+    # start-up latch is told from one while hopping
+    launched = 10 ** 9
+    assert bench._latch_at_s(launched, None, None) is None
+    assert bench._latch_at_s(launched, 3 * 10 ** 9, 2_500_000_000) == 1.5
+    assert bench._latch_at_s(launched, None, 8 * 10 ** 9) == 7.0

@@ -642,6 +642,7 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
            '--settle', str(HARDWARE_SETTLE_S), '--quiet', '--summary-json', str(summary)]
     if layout == 'separate':
         cmd.append('--separate-processes')
+    launched_ns = time.monotonic_ns()
     graph = _spawn(cmd, tmp / f'hw-{layout}.log')
     procs.insert(0, graph)
     progress.wait(warm)
@@ -681,9 +682,21 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'latch_mono_ns': s.get('safe_since_mono_ns'),
             # the servo driver's first latch, on the same clock (None without one)
             'torque_latch_mono_ns': s.get('torque_latch_mono_ns'),
+            # the first latch, seconds from the graph's launch: before `warm_s` it came in
+            # the start-up (the robot never hopped), after it while hopping
+            'latch_at_s': _latch_at_s(launched_ns, s.get('safe_since_mono_ns')
+                                      if s.get('safe_stance') else None,
+                                      s.get('torque_latch_mono_ns')),
+            'warm_s': warm,
             'mux_stalls': s.get('mux_stalls'), 'mux_stale_averted': s.get('mux_stale_averted'),
             'cpu_pct': per_proc, 'cpu_graph_pct': round(sum(per_proc.values()), 1),
             'cpu_observer_pct': round(observer, 1), 'cpu_simulators_pct': round(sims_cpu, 1)}
+
+
+def _latch_at_s(launched_ns: int, *latch_ns) -> Optional[float]:
+    """Seconds from ``launched_ns`` to the first of the latch times given (None: none)."""
+    times = [int(t) for t in latch_ns if t]
+    return round((min(times) - launched_ns) * 1e-9, 2) if times else None
 
 
 # -- d: the twin ---------------------------------------------------------------------------
@@ -1073,7 +1086,9 @@ def _print(r: dict) -> None:
                   f'{d.get("late_ticks_all")}/{d.get("ticks_all")}'
                   + (f'; {after} within 100 ms of a machine stall' if after is not None else '')
                   + f') latches {d["latches"]} '
-                  f'({d.get("latch_reason") or "-"}; cause '
+                  + (f'at {d["latch_at_s"]} s of the run (start-up {d.get("warm_s")} s) '
+                     if d.get('latch_at_s') is not None else '')
+                  + f'({d.get("latch_reason") or "-"}; cause '
                   f'{d.get("latch_cause") or "-"}) graph CPU {d["cpu_graph_pct"]} % '
                   f'(simulators {d["cpu_simulators_pct"]} %, longest silence ms '
                   f'{d.get("simulators_max_gap_ms")}) {d["cpu_pct"]}')
