@@ -139,6 +139,7 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     # dropped count (its last log line) tells its writer from the middleware
     monkeypatch.setattr(bench, 'RECORDER_RATES_HZ', (50.0, 100.0))
     out = bench._recorder(1.0, tmp_path, bench.Progress(1))
+    assert len(out['runs']) == 2, out
     slow, fast = out['runs']
     assert slow['published'] == 50 * slow['topics'] and slow['topics'] >= 10
     assert fast['published'] == 100 * fast['topics']
@@ -146,9 +147,21 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     for row in (slow, fast):
         assert row['lost'] == 0 and row['lost_by_topic'] == {}, row
         assert row['recorded'] == row['published'], row
-    assert fast['recorder_dropped'] == 0, (tmp_path / 'rec.log').read_text()
+    assert fast['recorder_dropped'] == 0 and out['recorder_dropped'] == 0, (
+        (tmp_path / 'rec.log').read_text())
     assert out['max_lossless_msgs_per_s'] == fast['msgs_per_s']
     assert bench._recorder_dropped(tmp_path / 'no.log') is None
+
+
+def test_a_recorder_that_does_not_start_is_an_error_not_a_loss(tmp_path, monkeypatch):
+    # the recorder process exits at once: the section says so (and where its log is)
+    # instead of publishing every rate into nothing and reporting it all lost
+    real = bench._spawn
+    monkeypatch.setattr(bench, '_spawn', lambda cmd, log, env=None: real(
+        [sys.executable, '-c', 'import sys; sys.exit(3)'], log, env))
+    out = bench._recorder(1.0, tmp_path, bench.Progress(1))
+    assert out['runs'] == [] and out['max_lossless_msgs_per_s'] is None
+    assert 'mcap_recorder exited (code 3)' in out['error'] and 'rec.log' in out['error']
 
 
 def test_the_recorder_counts_only_what_was_published_in_the_window(tmp_path):
@@ -239,6 +252,13 @@ def test_a_latch_is_the_simulators_only_when_the_device_itself_went_silent():
                                                 stats)['latch_cause']
     assert bench.latch_cause({'latches': 0, 'latch_reason': ''}, stats) == {
         'latch_cause': None, 'latches_graph': 0}
+    # the servo driver's latch alone is judged at its own time, over its command timeout
+    torque = {'latches': 1, 'latch_reason': 'torque off: command timeout',
+              'latch_mono_ns': None, 'torque_latch_mono_ns': L}
+    held = {'gaps': [(L - 20_000_000, 60.0, 0)]}
+    assert bench.latch_cause(torque, stats, held)['latch_cause'].startswith('machine')
+    assert bench.latch_cause(torque, stats, {'gaps': [(L - 20_000_000, 20.0, 0)]})[
+        'latch_cause'] == 'graph'
     feet = bench.latch_cause(_hw('/foot_contacts stale (50 ms > 40 ms contacts_timeout)', L),
                              {'feet': {'gaps': [(L, 48.0)]}})
     assert feet['latches_graph'] == 0 and 'feet' in feet['latch_cause']

@@ -413,6 +413,27 @@ def test_a_stall_of_the_bus_thread_is_counted(servo_graph):
     assert reason == '' or reason.startswith(('command timeout', 'bus silent')), reason
 
 
+def test_a_command_timeout_after_a_stall_of_the_bus_thread_names_it(servo_graph):
+    # the bus thread stopped, then one tick of it 300 ms after its last, with the last
+    # command as old: torque off, and the reason says the driver itself stalled
+    sim, g = servo_graph
+    robot = load_robot_config()
+    _stream(g, robot.nominal_stance, 0.3)
+    drv = g.driver
+    drv._stop.set()                         # noqa: SLF001 - the bus thread, stopped
+    drv._thread.join(2.0)                   # noqa: SLF001
+    assert not drv._thread.is_alive()       # noqa: SLF001
+    assert drv.supervisor.torque_on
+    before = drv.counters['stalls']
+    now = time.monotonic_ns()
+    drv._last_tick_ns = now - 300_000_000   # noqa: SLF001
+    drv.supervisor.last_command_ns = now - 300_000_000
+    drv._tick()                             # noqa: SLF001
+    assert drv.supervisor.reason.startswith(
+        'command timeout (the bus thread itself stalled 30'), drv.supervisor.reason
+    assert drv.counters['stalls'] == before + 1 and drv.max_stall_ms >= 300.0
+
+
 def test_servo_command_timeout_latches_until_enable(servo_graph):
     sim, g = servo_graph
     robot = load_robot_config()

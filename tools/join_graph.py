@@ -1,12 +1,14 @@
 r"""
 Processes that join a running graph for a while and leave, as ``ros2 topic echo`` does.
 
-    .venv/bin/python tools/join_graph.py [--count 10] [--every 3] [--hold 1.5] [--after 12]
+    .venv/bin/python tools/join_graph.py [--count 10] [--every 5] [--hold 1.5] [--after 12]
 
 Each join is a new process (a new DDS participant): a plain rclpy node that subscribes
 ``/imu/data``, ``/joint_states`` and ``/foot_positions`` with the sensor-data QoS, spins for
-``--hold`` seconds and exits, printing how many messages it got. The joins start
-``--after`` seconds from now and come ``--every`` seconds apart. Beside a hardware run:
+``--hold`` seconds and exits, printing how many messages it got. The first join starts
+``--after`` seconds from now, the next ones ``--every`` seconds after the one before
+started, or as soon as it ended when it took longer (a joiner's own start-up takes about
+a second here). Beside a hardware run:
 
     .venv/bin/python -m trampoline_quadruped.hw.simulators --ports-yaml PORTS &
     .venv/bin/trampoline run --mode hardware --params config/hardware.yaml \
@@ -53,8 +55,8 @@ def join_once(hold_s: float) -> int:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0].strip())
     p.add_argument('--count', type=int, default=10, help='joins (default 10)')
-    p.add_argument('--every', type=float, default=3.0, metavar='S',
-                   help='seconds from one join to the next (default 3)')
+    p.add_argument('--every', type=float, default=5.0, metavar='S',
+                   help='seconds from one join to the next (default 5)')
     p.add_argument('--hold', type=float, default=1.5, metavar='S',
                    help='how long each joiner stays (default 1.5)')
     p.add_argument('--after', type=float, default=12.0, metavar='S',
@@ -72,10 +74,13 @@ def main(argv=None) -> int:
         if delay > 0:
             time.sleep(delay)
         start = time.monotonic_ns()
-        r = subprocess.run([sys.executable, __file__, '--once', '--hold', str(a.hold)],
-                           capture_output=True, text=True)
-        print(f'join {k} at monotonic {start}: {r.stdout.strip() or r.stderr.strip()}',
-              flush=True)
+        try:
+            r = subprocess.run([sys.executable, __file__, '--once', '--hold', str(a.hold)],
+                               capture_output=True, text=True, timeout=a.hold + 30.0)
+            said = r.stdout.strip() or r.stderr.strip()
+        except subprocess.TimeoutExpired:
+            said = f'no answer in {a.hold + 30.0:.0f} s (killed)'
+        print(f'join {k} at monotonic {start}: {said}', flush=True)
     return 0
 
 

@@ -89,7 +89,7 @@ def register(subparsers) -> None:
         'bench', help='measure the control tick against a bare rclpy baseline',
         description=__doc__.split('\n')[1])
     p.add_argument('--quick', action='store_true',
-                   help='short runs (about 2 minutes: 108-112 s on a 2-core VM)')
+                   help='short runs (about 2 minutes: 108-113 s on a 2-core VM)')
     p.add_argument('--json', metavar='PATH', help='write every figure as JSON (- = standard '
                    'output)')
     p.add_argument('--markdown', metavar='PATH',
@@ -580,6 +580,11 @@ def _stale_age_ms(reason: str) -> Optional[float]:
         return None
 
 
+#: the servo driver's ``command_timeout`` in config/hardware.yaml (ms): the age of its
+#: "command timeout" latch, when the machine's part in one is judged
+TORQUE_TIMEOUT_MS = 100.0
+
+
 def latch_cause(result: dict, sim_stats: Optional[dict],
                 machine: Optional[dict] = None) -> dict:
     """
@@ -599,12 +604,17 @@ def latch_cause(result: dict, sim_stats: Optional[dict],
     since = result.get('latch_mono_ns')
     if not result.get('latches'):
         return {'latch_cause': None, 'latches_graph': 0}
+    age = _stale_age_ms(reason)
+    if not since and result.get('torque_latch_mono_ns'):
+        # the servo driver's latch alone: no command for its timeout before it
+        since = result['torque_latch_mono_ns']
+        if 'command timeout' in reason:
+            age = TORQUE_TIMEOUT_MS
     found = None
     near = {}   # the simulators' gaps within 1 s of the latch: (end - latch ms, gap ms)
     if since and sim_stats:
         near = {dev: [(round((end - since) * 1e-6, 1), gap) for end, gap in st.get('gaps', [])
                       if abs(end - since) < 1e9] for dev, st in sim_stats.items()}
-    age = _stale_age_ms(reason)
     if since and age is not None and machine:
         lost = machine_stall_near(machine, since, age)
         if lost >= 0.5 * age:
@@ -682,8 +692,9 @@ def _hardware_run(layout: str, seconds: float, tmp: Path, progress: Progress, po
             'latch_mono_ns': s.get('safe_since_mono_ns'),
             # the servo driver's first latch, on the same clock (None without one)
             'torque_latch_mono_ns': s.get('torque_latch_mono_ns'),
-            # the first latch, seconds from the graph's launch: before `warm_s` it came in
-            # the start-up (the robot never hopped), after it while hopping
+            # the first latch, seconds from the graph's launch: one before `warm_s` came
+            # while the graph was starting (before the measured window), one after it in
+            # the window
             'latch_at_s': _latch_at_s(launched_ns, s.get('safe_since_mono_ns')
                                       if s.get('safe_stance') else None,
                                       s.get('torque_latch_mono_ns')),
@@ -839,10 +850,16 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
         # subscribes /tf, and waiting for it cost 30 s a rate
         names = [p.topic_name for p, _ in pubs]
         end = time.monotonic() + 30.0
-        while time.monotonic() < end and not all(
+        while time.monotonic() < end and rec.poll() is None and not all(
                 node.count_subscribers(t) > 0 for t in names):
             progress.show('recorder: waiting for it to subscribe')
             time.sleep(0.1)
+        if rec.poll() is not None or not all(node.count_subscribers(t) > 0 for t in names):
+            return {'seconds': seconds, 'runs': [], 'max_lossless_msgs_per_s': None,
+                    'error': (f'mcap_recorder exited (code {rec.returncode})'
+                              if rec.poll() is not None else
+                              'mcap_recorder did not subscribe every topic in 30 s')
+                    + f'; log {log}'}
         # a warm-up of 1 s at 20 Hz a topic, not counted: the recorder's side of the
         # matching can lag the side seen here (a fixed 1 s wait before the window lost
         # the window's first 0.5 s of some topics at the first rate on a slow machine),
@@ -887,17 +904,18 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                'msgs_per_s': round(achieved, 0), 'published': published,
                'recorded': recorded, 'lost': published - recorded,
                'lost_by_topic': {t: n - c for t, c in got.items() if c < n},
-               # what the recorder's writer dropped (a full queue, a write error): a loss
-               # beyond it was never delivered to the recorder. Its count is the whole
-               # process's (its last log line); a window with no loss had none of them
-               'recorder_dropped': 0 if published == recorded else dropped}
+               # what the recorder's writer dropped of this window: none where every
+               # message was recorded; where some were lost, unknown here (the process's
+               # count, of every rate, is the section's `recorder_dropped`)
+               'recorder_dropped': 0 if published == recorded else None}
         results.append(row)
         if row['lost'] > 0:
             break                           # the rates after it ran on its backlog
         best = row['msgs_per_s']
-    if results and results[-1]['lost'] == 0:
-        results[-1]['recorder_dropped'] = dropped
-    return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best}
+    # the writer's drops (a full queue, a write error) over the whole process, every rate:
+    # its last log line. A loss beyond it was never delivered to the recorder
+    return {'seconds': seconds, 'runs': results, 'max_lossless_msgs_per_s': best,
+            'recorder_dropped': dropped}
 
 
 def logged_in_windows(bag: Path, topics: Sequence[str],
@@ -1113,7 +1131,8 @@ def _print(r: dict) -> None:
         print(f'  recorder: {d["error"]}')
     elif d:
         print(f'  recorder max lossless {d["max_lossless_msgs_per_s"]} msg/s; runs '
-              + '; '.join(f"{x['msgs_per_s']:.0f}/s lost {x['lost']}" for x in d['runs']))
+              + '; '.join(f"{x['msgs_per_s']:.0f}/s lost {x['lost']}" for x in d['runs'])
+              + f'; its writer dropped {d.get("recorder_dropped")}')
     print('  targets:')
     for key, t in r['targets'].items():
         mark = {True: 'met', False: 'NOT MET', None: 'not measured'}[t['met']]

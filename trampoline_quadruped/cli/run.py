@@ -60,8 +60,8 @@ def register(subparsers) -> None:
     p.add_argument('--separate-processes', action='store_true',
                    help='one process per node instead of one process for all (to '
                    'debug a node; on the robot keep the one process: separate ones '
-                   'need twice the CPU and latched at times at start-up and when a '
-                   'process joined, docs/PERFORMANCE.md)')
+                   'took 1.4-4x its CPU in the bench runs here and latched at times at '
+                   'start-up and when a process joined, docs/PERFORMANCE.md)')
     p.add_argument('--gui', action='store_true', help='sim: open the pybullet window')
     p.add_argument('--realtime', action='store_true', help='sim: pace to the wall clock')
     p.add_argument('--settle', type=float, default=5.0, metavar='S',

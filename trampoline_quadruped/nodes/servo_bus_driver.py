@@ -250,7 +250,8 @@ class ServoBusDriver(Node):
                     self._latch_port_lost()
             return
         with self._lock:
-            torque = self.supervisor.tick(now, gap)
+            # the clock again: a callback may have held the lock, with a newer command
+            torque = self.supervisor.tick(time.monotonic_ns(), gap)
             goal = self._goal if self._goal_new else None
             self._goal_new = False
             reboot, self._reboot_ids = self._reboot_ids, set()
