@@ -147,6 +147,8 @@ def test_the_recorder_section_says_what_was_lost_where(tmp_path, monkeypatch):
     for row in (slow, fast):
         assert row['lost'] == 0 and row['lost_by_topic'] == {}, row
         assert row['recorded'] == row['published'], row
+        # the recorder took the window's last message after its last publish, not before
+        assert row['recorder_lag_s'] is not None and row['recorder_lag_s'] > -0.05, row
     assert fast['recorder_dropped'] == 0 and out['recorder_dropped'] == 0, (
         (tmp_path / 'rec.log').read_text())
     assert out['max_lossless_msgs_per_s'] == fast['msgs_per_s']
@@ -188,13 +190,15 @@ def test_the_recorder_counts_only_what_was_published_in_the_window(tmp_path):
     # history to a late match, a repair) is not the window's
     w.push('/sim/push', 5_000_000_000, data, send_ns=3_000_000_000)
     w.close()
-    got = bench.logged_in_windows(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
-                                  [(4_000_000_000, 6_000_000_000),
-                                   (8_000_000_000, 20_000_000_000)])
+    got, last = bench.logged_in_windows(tmp_path / 'r.mcap', ['/cmd_vel', '/sim/push', '/x'],
+                                        [(4_000_000_000, 6_000_000_000),
+                                         (8_000_000_000, 20_000_000_000)])
     assert got == [{'/cmd_vel': 3, '/sim/push': 1, '/x': 0},
                    {'/cmd_vel': 2, '/sim/push': 1, '/x': 0}]
+    # each window's latest log time: the recorder's lag behind the window's end
+    assert last == [6_000_000_000, 9_000_000_000]
     assert bench.logged_in_windows(tmp_path / 'none.mcap', ['/cmd_vel'],
-                                   [(0, 1)]) == [{'/cmd_vel': 0}]
+                                   [(0, 1)]) == ([{'/cmd_vel': 0}], [None])
 
 
 def test_the_machine_names_its_cpu_generation():

@@ -890,11 +890,11 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
         _stop([rec], timeout_s=20.0)
-    counts = logged_in_windows(bag, names, [(w[1], w[2]) for w in windows])
+    counts, last_log = logged_in_windows(bag, names, [(w[1], w[2]) for w in windows])
     dropped = _recorder_dropped(log)
     results = []
     best = None
-    for (rate, _s, _e, n, achieved), logged in zip(windows, counts):
+    for (rate, _s, end_ns, n, achieved), logged, last in zip(windows, counts, last_log):
         # per topic, capped at what was published here (the recorder's own /diagnostics
         # share that topic)
         got = {t: min(n, logged[t]) for t in names}
@@ -907,7 +907,11 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
                # what the recorder's writer dropped of this window: none where every
                # message was recorded; where some were lost, unknown here (the process's
                # count, of every rate, is the section's `recorder_dropped`)
-               'recorder_dropped': 0 if published == recorded else None}
+               'recorder_dropped': 0 if published == recorded else None,
+               # how long after the window's end the recorder took its last message (log
+               # time): over RECORDER_GAP_S the next rate began on a backlog of this one
+               'recorder_lag_s': (round((last - end_ns) * 1e-9, 3) if last is not None
+                                  else None)}
         results.append(row)
         if row['lost'] > 0:
             break                           # the rates after it ran on its backlog
@@ -918,31 +922,33 @@ def _recorder(seconds: float, tmp: Path, progress: Progress) -> dict:
             'recorder_dropped': dropped}
 
 
-def logged_in_windows(bag: Path, topics: Sequence[str],
-                      windows: Sequence[Tuple[int, int]]) -> List[Dict[str, int]]:
+def logged_in_windows(bag: Path, topics: Sequence[str], windows: Sequence[Tuple[int, int]]
+                      ) -> Tuple[List[Dict[str, int]], List[Optional[int]]]:
     """
     Count the messages of ``topics`` in ``bag`` published in each window [start, end] ns.
 
     The times are wall-clock, as the publish time a recorder logs (the middleware's source
     timestamp; the log time, when it received the message, where that is 0). Returns one
-    count per topic for each window.
+    count per topic for each window, and each window's latest log time (None: nothing).
     """
     from ..recording.reader import iter_messages
 
     counts = [dict.fromkeys(topics, 0) for _ in windows]
+    last: List[Optional[int]] = [None] * len(windows)
     try:
         for _schema, channel, message in iter_messages(bag, topics=topics):
             # the publisher's own stamp (this host's wall clock; the log time where the
             # middleware gave none): a transient-local or repaired warm-up sample that
             # reached the recorder in a window is not the window's
             sent = message.publish_time or message.log_time
-            for (start, end), c in zip(windows, counts):
+            for i, ((start, end), c) in enumerate(zip(windows, counts)):
                 if start <= sent <= end and channel.topic in c:
                     c[channel.topic] += 1
+                    last[i] = max(last[i] or 0, message.log_time)
                     break
     except FileNotFoundError:
         pass                                # no bag: nothing was recorded
-    return counts
+    return counts, last
 
 
 def _recorder_dropped(log: Path):
