@@ -580,9 +580,11 @@ def _stale_age_ms(reason: str) -> Optional[float]:
         return None
 
 
-#: the servo driver's ``command_timeout`` in config/hardware.yaml (ms): the age of its
-#: "command timeout" latch, when the machine's part in one is judged
-TORQUE_TIMEOUT_MS = 100.0
+def _torque_timeout_ms() -> float:
+    """Return the servo driver's ``command_timeout`` (ms) in the hardware runs' params."""
+    from ..core.params import load_params
+    files = [_config('hardware.yaml'), _config('hopping.yaml')]
+    return 1e3 * float(load_params(files, 'servo_bus_driver')['command_timeout'])
 
 
 def latch_cause(result: dict, sim_stats: Optional[dict],
@@ -609,7 +611,7 @@ def latch_cause(result: dict, sim_stats: Optional[dict],
         # the servo driver's latch alone: no command for its timeout before it
         since = result['torque_latch_mono_ns']
         if 'command timeout' in reason:
-            age = TORQUE_TIMEOUT_MS
+            age = _torque_timeout_ms()
     found = None
     near = {}   # the simulators' gaps within 1 s of the latch: (end - latch ms, gap ms)
     if since and sim_stats:

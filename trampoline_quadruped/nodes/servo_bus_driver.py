@@ -74,6 +74,8 @@ class ServoBusDriver(Node):
                          'stalls': 0}
         self.max_stall_ms = 0.0     # the bus thread's longest gap between two ticks
         self._last_tick_ns = None
+        # the bus loop's period is read once, as _loop does
+        self._stall_ns = STALL_PERIODS * 1e9 / p['tick_rate']
         self.last_reject = ''
         self.last_hw_error = ''
         n = len(self.map.ids)
@@ -239,7 +241,7 @@ class ServoBusDriver(Node):
         now = time.monotonic_ns()
         last, self._last_tick_ns = self._last_tick_ns, now
         gap = now - last if last is not None else 0
-        if gap > STALL_PERIODS * 1e9 / self.params.values['tick_rate']:
+        if gap > self._stall_ns:
             # this thread did not run for a while (its process stalled, or the machine):
             # counted, and a command timeout it causes says so
             self.counters['stalls'] += 1
