@@ -9,6 +9,12 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 
 import pytest  # noqa: E402
 
+# The package's Fast DDS profile, as each of its executables applies it before rclpy starts
+# (trampoline_quadruped/ros/dds_profile.py): the test process is a peer of their graphs.
+from trampoline_quadruped.ros import dds_profile  # noqa: E402
+
+dds_profile.apply()
+
 
 @pytest.fixture
 def ros_context():

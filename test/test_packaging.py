@@ -61,7 +61,7 @@ def test_colcon_build_installs_every_executable_and_config(colcon_install):
         assert (lib / name).is_file(), name
     share = colcon_install / 'share' / 'trampoline_quadruped'
     assert (share / 'package.xml').is_file()
-    for cfg in ('hopping.yaml', 'bounding.yaml', 'robot.yaml'):
+    for cfg in ('hopping.yaml', 'bounding.yaml', 'robot.yaml', 'fastdds_localhost.xml'):
         assert (share / 'config' / cfg).is_file()
     for f in ('launch/sim.launch.py', 'launch/robot.launch.py', 'foxglove/trampoline.json'):
         assert (share / f).is_file(), f

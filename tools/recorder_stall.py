@@ -9,8 +9,11 @@ SIGSTOPped for STOP_S wall seconds (0.3), then resumed; AFTER_S sim seconds late
 stopped with SIGINT, and its bag is compared with what this process saw: the
 ``/imu/data`` samples missing (best effort), and gaps in the counter (reliable).
 ``--profile`` gives this process and the recorder a Fast DDS XML profile (deeper
-shared-memory buffers, say: docs/recording.md); it must come before the first participant,
-so this tool is a process of its own. Prints one line (``--json``: one JSON object).
+shared-memory buffers, say: docs/recording.md); without it both start as the package's
+executables do (``config/fastdds_localhost.xml`` under the LOCALHOST range;
+``TRAMPOLINE_DDS_PROFILE=off`` for Fast DDS's defaults). A profile must come before the
+first participant, so this tool is a process of its own. Prints one line (``--json``: one
+JSON object).
 """
 import argparse
 import json
@@ -72,8 +75,12 @@ def main(argv) -> int:
             ap.error(f'no such profile: {a.profile}')
         os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = path
         os.environ['FASTDDS_DEFAULT_PROFILES_FILE'] = path
+    else:
+        # as the package's executables start (TRAMPOLINE_DDS_PROFILE=off: Fast DDS's own)
+        from trampoline_quadruped.ros import dds_profile
+        dds_profile.apply()
     r = measure(a.stop_s, a.after_s)
-    r['profile'] = a.profile or ''
+    r['profile'] = os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE', '')
     if a.json:
         print(json.dumps(r))
     else:

@@ -38,6 +38,7 @@ import time
 from typing import Dict, List, Optional, Sequence, Tuple
 
 from .bench_sched import after_stall, machine_stall_near
+from ..ros import dds_profile
 
 ROOT = Path(__file__).resolve().parents[2]
 SECTIONS = ('baseline', 'controller', 'hardware', 'twin', 'recorder')
@@ -1087,9 +1088,15 @@ def _ratios(r: dict) -> dict:
     return out
 
 
+def _profile_name(r: dict) -> str:
+    path = r.get('dds_profile')
+    return Path(path).name if path else "none (Fast DDS's defaults)"
+
+
 def _print(r: dict) -> None:
     print('\ntrampoline bench' + (' --quick' if r['quick'] else ''), f"({r['date']}, "
           f"{_cpu_name(r['machine'])}, {r['machine']['cores']} cores)")
+    print(f'  Fast DDS profile: {_profile_name(r)}')
     for kind in ('baseline', 'controller'):
         for layout in ('one', 'separate'):
             d = _get(r, kind, layout)
@@ -1175,7 +1182,7 @@ def markdown(r: dict) -> str:
     m = r['machine']
     out = [f"Run `{r['command']}` on {r['date'][:10]}: {_cpu_name(m)}, {m['cores']} cores, "
            f"Python {m['python']}, load average {m['load_avg_1min_at_start']} at the start; "
-           f"{r.get('wall_s', 0):.0f} s.", '',
+           f"{r.get('wall_s', 0):.0f} s. Fast DDS profile: {_profile_name(r)}.", '',
            '| graph | layout | latency p50 / p99 / max (ms) | received | late ticks |',
            '|---|---|---|---|---|']
     for kind in ('baseline', 'controller'):
@@ -1278,13 +1285,17 @@ def run(args) -> int:
                   f'choose from {", ".join(SECTIONS)}', file=sys.stderr)
             return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # the range may have been set just now: the processes below share one Fast DDS profile
+    if not dds_profile.apply_or_report('trampoline bench'):
+        return 2
     q = 0 if args.quick else 1
     steps = {'baseline': 2, 'controller': 2, 'hardware': 3, 'twin': 5, 'recorder': 1}
     progress = Progress(sum(steps[s] for s in only))
     r: dict = {'schema': 1, 'quick': bool(args.quick),
                'date': datetime.datetime.now().isoformat(timespec='seconds'),
                'command': 'trampoline bench' + (' --quick' if args.quick else ''),
-               'machine': _machine()}
+               'machine': _machine(),
+               'dds_profile': os.environ.get(dds_profile.PROFILE_VAR) or None}
     interrupted = False
     try:
         with tempfile.TemporaryDirectory(prefix='trampoline_bench_') as d:

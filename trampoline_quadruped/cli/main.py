@@ -8,6 +8,8 @@ import argparse
 import importlib
 import sys
 
+from ..ros import dds_profile
+
 # Subcommand modules, in the order `trampoline --help` lists them.
 SUBCOMMANDS = ('run', 'bag', 'analysis', 'experiments', 'servo', 'params', 'bench', 'push',
                'faults')
@@ -37,6 +39,9 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if not getattr(args, 'func', None):
         parser.print_help()
+        return 2
+    # before any subcommand starts rclpy: the package's Fast DDS profile (ros/dds_profile)
+    if not dds_profile.apply_or_report('trampoline'):
         return 2
     try:
         return int(args.func(args) or 0)

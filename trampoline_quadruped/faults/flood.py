@@ -23,7 +23,10 @@ def main(argv=None) -> int:
     import rclpy
     from geometry_msgs.msg import Twist
 
+    from ..ros import dds_profile
     from ..ros.qos import CMD_VEL, RELIABLE
+    if not dds_profile.apply_or_report('flood'):
+        return 2
     rclpy.init()
     node = rclpy.create_node('faults_cmd_vel_flood')
     pub = node.create_publisher(Twist, CMD_VEL, RELIABLE)

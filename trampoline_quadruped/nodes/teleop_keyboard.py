@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.teleop_keys import HELP, TeleopState
+from ..ros import dds_profile
 from ..ros.params import ParamBinding
 from ..ros.qos import CMD_VEL, RELIABLE
 
@@ -51,6 +52,8 @@ def main(args=None):
     if not os.isatty(sys.stdin.fileno()):
         print('teleop_keyboard: stdin is not a terminal; run it in a terminal '
               '(or publish geometry_msgs/Twist on /cmd_vel yourself)', file=sys.stderr)
+        return 2
+    if not dds_profile.apply_or_report('teleop_keyboard'):
         return 2
     # Our own SIGINT handler: the context must outlive Ctrl-C so the zero Twist goes out.
     stop = threading.Event()

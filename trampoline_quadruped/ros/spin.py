@@ -10,6 +10,7 @@ it (:func:`spin_nodes`), checking their stop conditions between slices.
 """
 import faulthandler
 import gc
+import os
 import signal
 import sys
 import threading
@@ -150,11 +151,13 @@ def run_node(factory: Callable, args=None) -> int:
     ``--rt-priority N`` and ``--cpus LIST`` before ``--ros-args`` ask for real-time
     scheduling (:mod:`.realtime`) before rclpy starts its threads.
     """
-    from . import realtime
+    from . import dds_profile, realtime
     try:
         args, priority, cpus = realtime.pop_args(sys.argv if args is None else args)
     except ValueError as exc:
         print(f'error: {exc}', file=sys.stderr)
+        return 2
+    if not dds_profile.apply_or_report(os.path.basename(sys.argv[0] or 'node')):
         return 2
     realtime.apply_and_report(priority, cpus)
     # Our own SIGINT/SIGTERM handlers stop the spin loop; the context is shut down only
