@@ -50,13 +50,16 @@ end = time.monotonic() + float(sys.argv[2])
 while time.monotonic() < end and not done():
     rclpy.spin_once(node, timeout_sec=0.05)
 maps = open('/proc/self/maps').read().count('fastrtps_port')
+node.destroy_node()
+rclpy.shutdown()
 print(len(got), maps, flush=True)
 """
 
 
 def _localhost(**extra):
-    env = {k: v for k, v in os.environ.items() if k not in dds_profile.PROFILE_VARS
-           and k != dds_profile.CHOICE_VAR}
+    env = {k: v for k, v in os.environ.items()
+           if k not in (dds_profile.PROFILE_VAR, dds_profile.MARK_VAR, dds_profile.CHOICE_VAR,
+                        'ROS_LOCALHOST_ONLY')}
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     env.update(extra)
     return env
@@ -65,21 +68,30 @@ def _localhost(**extra):
 def test_shipped_profile_applies_under_localhost_with_fast_dds():
     env = _localhost()
     assert dds_profile.apply(env) == SHIPPED
-    assert env[dds_profile.PROFILE_VAR] == SHIPPED
+    assert env[dds_profile.PROFILE_VAR] == SHIPPED == env[dds_profile.MARK_VAR]
     # a second call (a child process inheriting it) keeps the same file
     assert dds_profile.apply(env) == SHIPPED
-    env = _localhost(RMW_IMPLEMENTATION='rmw_fastrtps_dynamic_cpp')
-    assert dds_profile.apply(env) == SHIPPED
+    for extra in ({'RMW_IMPLEMENTATION': 'rmw_fastrtps_dynamic_cpp'},
+                  {'TRAMPOLINE_DDS_PROFILE': 'on'},
+                  # rcl takes a value it does not know as localhost, and so does this
+                  {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'subnet'},
+                  # the deprecated variable is still honoured over the range by rcl
+                  {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'ROS_LOCALHOST_ONLY': '1'},
+                  {'ROS_AUTOMATIC_DISCOVERY_RANGE': '', 'ROS_LOCALHOST_ONLY': '1'},
+                  # Fast DDS 2.14 does not read the Fast DDS 3 name: it is not a profile
+                  {'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}):
+        assert dds_profile.apply(_localhost(**extra)) == SHIPPED, extra
 
 
 @pytest.mark.parametrize('extra, why', [
     ({'FASTRTPS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}, "the user's profile"),
-    ({'FASTDDS_DEFAULT_PROFILES_FILE': '/my/profile.xml'}, "the user's profile"),
     ({'TRAMPOLINE_DDS_PROFILE': 'off'}, 'Fast DDS defaults'),
     ({'TRAMPOLINE_DDS_PROFILE': 'OFF'}, 'Fast DDS defaults'),
     ({'RMW_IMPLEMENTATION': 'rmw_cyclonedds_cpp'}, 'not Fast DDS'),
-    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, 'not LOCALHOST'),
-    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': ''}, 'not LOCALHOST'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, 'not localhost'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}, 'not localhost'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}, 'not localhost'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': ''}, 'not localhost'),
 ])
 def test_profile_left_alone_where_it_does_not_fit(extra, why):
     env = _localhost(**extra)
@@ -90,28 +102,46 @@ def test_profile_left_alone_where_it_does_not_fit(extra, why):
     assert env == before                      # nothing set or changed
 
 
-def test_deprecated_localhost_only_counts_as_localhost():
-    env = _localhost(ROS_AUTOMATIC_DISCOVERY_RANGE='', ROS_LOCALHOST_ONLY='1')
-    assert dds_profile.choose(env)[0] == SHIPPED
+def test_a_child_decides_again_and_a_users_profile_is_never_touched():
+    parent = _localhost()
+    dds_profile.apply(parent)
+    for extra in ({'TRAMPOLINE_DDS_PROFILE': 'off'},
+                  {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}):
+        child = dict(parent, **extra)
+        assert dds_profile.apply(child) is None, extra
+        assert dds_profile.PROFILE_VAR not in child and dds_profile.MARK_VAR not in child
+    # a user's own profile, set after the parent's: theirs stays, whatever the child says
+    child = dict(parent, FASTRTPS_DEFAULT_PROFILES_FILE='/my/profile.xml',
+                 TRAMPOLINE_DDS_PROFILE='off')
+    assert dds_profile.apply(child) == '/my/profile.xml'
+    assert child[dds_profile.PROFILE_VAR] == '/my/profile.xml'
 
 
-def test_named_profile_used_and_a_missing_one_is_a_clear_error(tmp_path):
-    mine = tmp_path / 'mine.xml'
-    mine.write_text(Path(SHIPPED).read_text())
-    env = _localhost(TRAMPOLINE_DDS_PROFILE=str(mine))
-    assert dds_profile.apply(env) == str(mine)
-    env = _localhost(TRAMPOLINE_DDS_PROFILE=str(tmp_path / 'none.xml'))
-    with pytest.raises(FileNotFoundError, match='TRAMPOLINE_DDS_PROFILE=.*none.xml'):
-        dds_profile.apply(env)
+def test_a_bad_choice_is_a_clear_error_and_a_missing_profile_a_warning(tmp_path, monkeypatch,
+                                                                       capsys):
+    with pytest.raises(ValueError, match='TRAMPOLINE_DDS_PROFILE=/some/file.xml: use off'):
+        dds_profile.apply(_localhost(TRAMPOLINE_DDS_PROFILE='/some/file.xml'))
+    # a config directory of the user's own without the XML: the shipped one is still found
+    (tmp_path / 'robot.yaml').write_text((ROOT / 'config' / 'robot.yaml').read_text())
+    mine = _localhost(TRAMPOLINE_CONFIG_DIR=str(tmp_path))
+    monkeypatch.setattr(os, 'environ', mine)
+    assert dds_profile.apply() == SHIPPED
+    # not installed at all: Fast DDS's defaults, said once, and the program goes on
+    mine = _localhost()
+    monkeypatch.setattr(os, 'environ', mine)
+    monkeypatch.setattr(dds_profile, 'shipped_profile', lambda: None)
+    assert dds_profile.apply_or_report('prog') is True
+    assert dds_profile.PROFILE_VAR not in mine
+    assert 'prog: warning: fastdds_localhost.xml is not installed' in capsys.readouterr().err
 
 
-def test_a_missing_named_profile_stops_a_node_with_one_line(tmp_path):
-    env = _localhost(TRAMPOLINE_DDS_PROFILE=str(tmp_path / 'none.xml'))
+def test_a_bad_choice_stops_a_node_and_trampoline_with_one_line():
+    env = _localhost(TRAMPOLINE_DDS_PROFILE='yes')
     for cmd in ([str(BIN / 'gait_generator')],
                 [str(BIN / 'trampoline'), 'run', '--mode', 'sim', '--duration', '1']):
         r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
         assert r.returncode == 2, (cmd, r.stdout, r.stderr)
-        assert 'error: TRAMPOLINE_DDS_PROFILE=' in r.stderr
+        assert 'error: TRAMPOLINE_DDS_PROFILE=yes' in r.stderr
         assert 'Traceback' not in r.stderr
 
 

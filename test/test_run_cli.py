@@ -16,9 +16,9 @@ SUMMARY_KEYS = ('stance_s', 'flight_s', 'hop_height_m', 'pitch_max_rad', 'pitch_
                 'roll_max_rad', 'two_leg_landings', 'tipped', 'rtf', 'missed_ticks', 'hops')
 
 
-def _run(args, timeout=240):
+def _run(args, timeout=240, env=None):
     return subprocess.run([str(EXE), *args], capture_output=True, text=True, timeout=timeout,
-                          cwd=ROOT, env=dict(os.environ))
+                          cwd=ROOT, env=dict(os.environ) if env is None else env)
 
 
 def test_sim_run_in_one_process_records_and_summarises(tmp_path):
@@ -83,10 +83,17 @@ def test_sim_run_separate_processes_exchange_messages(tmp_path):
     summary = tmp_path / 's.json'
     # 5 s: the bridge's missed ticks come on its 1 Hz /diagnostics; a 2 s run on a fast
     # machine ended before this process heard one (KeyError, 2 runs in 3)
+    # A user's plain shell: no discovery range and no Fast DDS profile. `trampoline run`
+    # sets the LOCALHOST range itself before any participant, and then the package's
+    # profile, in its own process too (the monitor, a peer of the node processes).
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
+                        'TRAMPOLINE_DDS_PROFILE_SET')}
     r = _run(['run', '--mode', 'sim', '--params', HOPPING, '--duration', '5', '--quiet',
-              '--separate-processes', '--summary-json', str(summary)])
+              '--separate-processes', '--summary-json', str(summary)], env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     s = json.loads(summary.read_text())
+    assert s['dds_profile'] == str(ROOT / 'config' / 'fastdds_localhost.xml'), s['dds_profile']
     # The monitor in this process saw the bridge's sensors, and the bridge got answers
     # from the controller processes (few misses), so the twin hopped.
     assert s['samples'] >= 300

@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     from trampoline_quadruped.ros.qos import SENSOR
     from trampoline_quadruped.ros.spin import Spinner
 
+    from trampoline_quadruped.ros import dds_profile
+    dds_profile.apply()                 # as the package's executables start
     rclpy.init()
     source = rclpy.create_node('publish_cost_source')
     subs = [rclpy.create_node(f'publish_cost_sub{i}') for i in range(args.subscribers)]

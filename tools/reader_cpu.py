@@ -120,6 +120,8 @@ def main(argv=None) -> int:
     import rclpy
     from rclpy.parameter import Parameter
     from trampoline_quadruped.hw import foot_switch_protocol as fsp, witmotion
+    from trampoline_quadruped.ros import dds_profile
+    dds_profile.apply()                 # as the package's executables start
     rclpy.init()
     if args.kind == 'imu':
         from trampoline_quadruped.nodes.imu_driver import ImuDriver

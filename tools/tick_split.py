@@ -149,6 +149,8 @@ def main(argv) -> int:
     if not argv or argv[0] not in ('callbacks', 'lockstep'):
         print(__doc__, file=sys.stderr)
         return 2
+    from trampoline_quadruped.ros import dds_profile
+    dds_profile.apply()                 # as the package's executables start
     rclpy.init()
     numbers = [a for a in argv[1:] if a.replace('.', '', 1).isdigit()]
     if argv[0] == 'callbacks':

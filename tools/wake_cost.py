@@ -14,6 +14,8 @@ def main() -> int:
     from trampoline_quadruped.hw.simulators import ImuSimulator
     from trampoline_quadruped.nodes.imu_driver import ImuDriver
     burst = ImuSimulator(200.0).burst()
+    from trampoline_quadruped.ros import dds_profile
+    dds_profile.apply()                 # as the package's executables start
     rclpy.init()
     node = ImuDriver(parameter_overrides=[Parameter('port', value='/nonexistent'),
                                           Parameter('configure_device', value=False)])

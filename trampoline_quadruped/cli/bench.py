@@ -1284,8 +1284,9 @@ def run(args) -> int:
             print(f'trampoline bench: error: unknown section(s) {", ".join(bad)}; '
                   f'choose from {", ".join(SECTIONS)}', file=sys.stderr)
             return 2
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    # the range may have been set just now: the processes below share one Fast DDS profile
+    # the bench's children run on the localhost range (_env), and so does this process:
+    # they share one Fast DDS profile, the one recorded below
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     if not dds_profile.apply_or_report('trampoline bench'):
         return 2
     q = 0 if args.quick else 1

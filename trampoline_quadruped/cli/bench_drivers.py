@@ -38,6 +38,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--seconds', type=float, default=5.0)
     args = ap.parse_args(argv)
+    from ..ros import dds_profile
+    if not dds_profile.apply_or_report('bench_drivers'):
+        return 2
     ctx = mp.get_context('spawn')
     parent, child = ctx.Pipe()
     proc = ctx.Process(target=_devices, args=(child, args.seconds), daemon=True)

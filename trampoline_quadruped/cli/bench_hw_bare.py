@@ -298,6 +298,9 @@ def main(argv=None) -> int:
     ap.add_argument('--warm', type=float, default=3.0, metavar='S')
     ap.add_argument('--json', default='-', metavar='PATH', help="'-' = standard output")
     args = ap.parse_args(argv)
+    from ..ros import dds_profile
+    if not dds_profile.apply_or_report('bench_hw_bare'):
+        return 2
     try:
         ports = read_ports_yaml(args.ports_yaml)
         bare = BareHardware(ports)

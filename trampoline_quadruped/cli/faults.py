@@ -18,6 +18,8 @@ import tempfile
 import time
 from typing import Dict, List, Optional
 
+from ..ros import dds_profile
+
 ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_MARKDOWN = ROOT / 'docs' / 'RELIABILITY.md'
 
@@ -117,6 +119,8 @@ def _fmt(v) -> str:
 
 def run(args) -> int:
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not dds_profile.apply_or_report('trampoline faults'):    # decided with the range set
+        return 2
     from ..faults.cases import CASES, run_case
     if args.list:
         for name, fn in CASES.items():

@@ -18,6 +18,7 @@ import time
 from typing import Dict, List
 
 from ..core import params as core_params
+from ..ros import dds_profile
 
 CONTROLLER = ('gait_generator', 'balance_generator', 'motion_generator', 'foot_mux')
 DRIVERS = {'sim': ('sim_bridge',),
@@ -155,6 +156,9 @@ def run(args) -> int:
         print(f'trampoline run: error: {exc}', file=sys.stderr)
         return 2
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # decided again now that the range is set: this process and its children share it
+    if not dds_profile.apply_or_report('trampoline run'):
+        return 2
     # Driver threads (serial readers, the servo bus loop) share the GIL with the executor;
     # a thread that wants it waits at most the switch interval for the holder to let go.
     sys.setswitchinterval(SWITCH_INTERVAL_S)
@@ -464,6 +468,8 @@ def _report(args, summary: dict) -> int:
         print(f'  SAFE STANCE latched: {summary.get("safe_reason")}')
     if summary.get('torque_latches'):
         print(f'  TORQUE OFF latched: {summary.get("torque_reason")}')
+    # the Fast DDS profile this process and its children started with (None: Fast DDS's)
+    summary['dds_profile'] = os.environ.get(dds_profile.PROFILE_VAR) or None
     if args.summary_json:
         Path(args.summary_json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.summary_json).write_text(json.dumps(summary, indent=2, sort_keys=True))

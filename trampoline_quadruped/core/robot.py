@@ -18,9 +18,9 @@ from .yaml_fields import number, section
 PACKAGE = 'trampoline_quadruped'
 
 
-def config_dir() -> Path:
+def config_dir(marker: str = 'robot.yaml') -> Path:
     """
-    Directory holding the shipped YAML files.
+    Directory holding the shipped config files: the first of these with ``marker`` in it.
 
     Order: ``$TRAMPOLINE_CONFIG_DIR``, the source tree next to the package (editable
     installs and checkouts), the ament index (colcon installs, ``AMENT_PREFIX_PATH``), then
@@ -36,10 +36,10 @@ def config_dir() -> Path:
         pass
     candidates.append(Path(sys.prefix) / 'share' / PACKAGE / 'config')
     for cand in candidates:
-        if (cand / 'robot.yaml').is_file():
+        if (cand / marker).is_file():
             return cand
     raise FileNotFoundError(
-        'cannot find the trampoline_quadruped config directory (robot.yaml); looked in '
+        f'cannot find the trampoline_quadruped config directory ({marker}); looked in '
         + ', '.join(str(c) for c in candidates) + '; set TRAMPOLINE_CONFIG_DIR')
 
 

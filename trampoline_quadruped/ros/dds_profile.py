@@ -8,7 +8,7 @@ process opens another's shared-memory port, Fast DDS 2.14 checks that the port's
 is alive, and on a healthy idle port that check can sleep 333 ms while holding the lock
 every publisher of the process needs. In separate node processes that stalls one input of
 the foot mux past its 30 ms stale limit: the robot stops in safe stance at start-up or
-when a recorder joins.
+when another process joins.
 
 The transport list cannot be changed here, but the locators a participant announces for its
 topics can: a default profile whose ``defaultUnicastLocatorList`` is UDPv4 127.0.0.1 keeps
@@ -18,40 +18,57 @@ Discovery already runs over UDP in this range.
 :func:`apply` sets ``FASTRTPS_DEFAULT_PROFILES_FILE`` to the shipped
 ``config/fastdds_localhost.xml`` before rclpy starts, only where it fits:
 
-* the discovery range is ``LOCALHOST`` (the profile announces 127.0.0.1 only, which would
-  cut a ``SUBNET`` graph off from other machines);
+* the discovery range is localhost, as rcl reads it (``LOCALHOST``, a value rcl does not
+  know, or ``ROS_LOCALHOST_ONLY=1``); not ``SUBNET``, ``OFF`` or ``SYSTEM_DEFAULT``, where
+  127.0.0.1 would cut the graph off from other machines;
 * the middleware is Fast DDS (``RMW_IMPLEMENTATION`` unset or ``rmw_fastrtps_*``);
-* the user has no profile of their own (``FASTRTPS_DEFAULT_PROFILES_FILE`` or
-  ``FASTDDS_DEFAULT_PROFILES_FILE`` set: theirs is used);
-* ``TRAMPOLINE_DDS_PROFILE`` is not ``off``. It may also name another profile file.
+* the user has no profile of their own in ``FASTRTPS_DEFAULT_PROFILES_FILE`` (the name
+  Fast DDS 2.14 reads; it does not read ``FASTDDS_DEFAULT_PROFILES_FILE``);
+* ``TRAMPOLINE_DDS_PROFILE`` is not ``off``.
 
-Child processes inherit the variable, so a graph started by ``trampoline run
---separate-processes`` and the bench's processes all share the choice. A process that
-does not use the profile (``ros2 topic echo``, rviz) still announces shared-memory locators;
-the graph's processes open its port when it joins, as before.
+Child processes inherit the variable, with ``TRAMPOLINE_DDS_PROFILE_SET`` beside it saying
+that it is the package's, so a child with another range or ``TRAMPOLINE_DDS_PROFILE=off``
+decides again. A process that does not use the profile (``ros2 topic echo``, rviz, the
+``ros2`` daemon) still announces shared-memory locators; the graph's processes open its
+port when it joins, as before.
 
-This module does not import rclpy: it must run before rclpy loads the middleware.
+This module does not import rclpy, and must run before rclpy makes its first participant.
 """
 import os
 from pathlib import Path
+import sys
 from typing import MutableMapping, Optional, Tuple
 
 #: the variable Fast DDS 2.x (Jazzy) reads its default XML profile from
 PROFILE_VAR = 'FASTRTPS_DEFAULT_PROFILES_FILE'
-#: the name Fast DDS 3 reads; a user's value in either is respected
-PROFILE_VARS = (PROFILE_VAR, 'FASTDDS_DEFAULT_PROFILES_FILE')
-#: ``off`` keeps Fast DDS's defaults; a path uses that profile instead of the shipped one
+#: ``off`` keeps Fast DDS's defaults; unset (or ``on``) lets :func:`choose` decide
 CHOICE_VAR = 'TRAMPOLINE_DDS_PROFILE'
+#: set beside PROFILE_VAR when the package set it, to the same path
+MARK_VAR = 'TRAMPOLINE_DDS_PROFILE_SET'
 PROFILE_NAME = 'fastdds_localhost.xml'
+#: ROS_AUTOMATIC_DISCOVERY_RANGE values rcl (Jazzy) knows that are not the localhost range
+NOT_LOCALHOST = ('SUBNET', 'OFF', 'SYSTEM_DEFAULT')
+NOT_INSTALLED = f'{PROFILE_NAME} is not installed: Fast DDS defaults'
 
 
 def _localhost(environ) -> bool:
-    rng = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '').strip().upper()
-    if rng:
-        return rng == 'LOCALHOST'
-    # rcl (Jazzy) still maps the deprecated ROS_LOCALHOST_ONLY=1 to LOCALHOST when the
-    # range is not set
-    return environ.get('ROS_LOCALHOST_ONLY', '').strip() == '1'
+    """Whether rcl (Jazzy, ``rcl/src/rcl/init.c``) will use the localhost discovery range."""
+    if environ.get('ROS_LOCALHOST_ONLY', '') == '1':
+        return True                     # deprecated, and still honoured over the range
+    rng = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE', '')
+    if not rng:
+        return False                    # the default, SUBNET
+    return rng not in NOT_LOCALHOST     # rcl takes a value it does not know as localhost
+
+
+def shipped_profile() -> Optional[Path]:
+    """Return the installed ``fastdds_localhost.xml``, or None when it is not there."""
+    from ..core.robot import config_dir
+    try:
+        path = config_dir(marker=PROFILE_NAME) / PROFILE_NAME
+    except FileNotFoundError:
+        return None
+    return path
 
 
 def choose(environ=None) -> Tuple[Optional[str], str]:
@@ -59,29 +76,26 @@ def choose(environ=None) -> Tuple[Optional[str], str]:
     Return ``(profile path or None, why)`` for the environment ``environ``.
 
     The path is the one :func:`apply` would set; None leaves Fast DDS as configured.
-    Raises FileNotFoundError when ``TRAMPOLINE_DDS_PROFILE`` names a file that is not there.
+    Raises ValueError for a ``TRAMPOLINE_DDS_PROFILE`` other than ``off``, ``on`` or empty.
     """
     env = os.environ if environ is None else environ
-    for var in PROFILE_VARS:
-        if env.get(var):
-            return None, f"{var} is set: the user's profile"
-    choice = env.get(CHOICE_VAR, '').strip()
-    if choice.lower() == 'off':
+    current = env.get(PROFILE_VAR, '')
+    if current and current != env.get(MARK_VAR):
+        return None, f"{PROFILE_VAR} is set: the user's profile"
+    choice = env.get(CHOICE_VAR, '').strip().lower()
+    if choice not in ('', 'on', 'off'):
+        raise ValueError(f'{CHOICE_VAR}={env.get(CHOICE_VAR)}: use off (Fast DDS defaults) or '
+                         f'leave it unset; for a profile of your own set {PROFILE_VAR}')
+    if choice == 'off':
         return None, f'{CHOICE_VAR}=off: Fast DDS defaults'
     rmw = env.get('RMW_IMPLEMENTATION', '').strip()
     if rmw and not rmw.startswith('rmw_fastrtps'):
         return None, f'RMW_IMPLEMENTATION={rmw}: not Fast DDS'
     if not _localhost(env):
-        return None, 'discovery range is not LOCALHOST: Fast DDS defaults'
-    if choice:
-        path = Path(choice).expanduser()
-        if not path.is_file():
-            raise FileNotFoundError(f'{CHOICE_VAR}={choice}: no such file')
-        return str(path.resolve()), f'{CHOICE_VAR}'
-    from ..core.robot import config_path
-    path = config_path(PROFILE_NAME)
-    if not path.is_file():
-        raise FileNotFoundError(f'the shipped Fast DDS profile is missing: {path}')
+        return None, 'discovery range is not localhost: Fast DDS defaults'
+    path = shipped_profile()
+    if path is None:
+        return None, NOT_INSTALLED
     return str(path), 'shipped: user data over UDP loopback, no shared memory'
 
 
@@ -90,16 +104,20 @@ def apply(environ: Optional[MutableMapping[str, str]] = None) -> Optional[str]:
     Set ``FASTRTPS_DEFAULT_PROFILES_FILE`` as :func:`choose` decides; return the profile.
 
     ``environ`` defaults to ``os.environ``. The profile returned is the one now in effect
-    (None: Fast DDS's own configuration).
-
-    Call it before ``rclpy.init``: Fast DDS reads the variable once, when the first
-    participant of the process is made. Calling it again changes nothing.
+    (None: Fast DDS's own configuration). A profile the package set before (a parent's) is
+    decided again and removed where it no longer fits; the user's own is never touched.
     """
     env = os.environ if environ is None else environ
     path, _why = choose(env)
+    ours = env.get(MARK_VAR)
     if path is not None:
         env[PROFILE_VAR] = path
-    return env.get(PROFILE_VAR) or env.get(PROFILE_VARS[1]) or None
+        env[MARK_VAR] = path
+    elif ours is not None:
+        if env.get(PROFILE_VAR) == ours:
+            del env[PROFILE_VAR]
+        del env[MARK_VAR]
+    return env.get(PROFILE_VAR) or None
 
 
 def apply_or_report(prog: str) -> bool:
@@ -107,11 +125,15 @@ def apply_or_report(prog: str) -> bool:
     Run :func:`apply` for a ``main()``; False after a bad ``TRAMPOLINE_DDS_PROFILE``.
 
     The error goes to stderr as one line, ``prog: error: ...``; the caller exits with 2.
+    A shipped profile that is not installed leaves Fast DDS's defaults, with a warning.
     """
-    import sys
     try:
+        _path, why = choose()
         apply()
-    except FileNotFoundError as exc:
+    except ValueError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
         return False
+    if why == NOT_INSTALLED:
+        print(f'{prog}: warning: {PROFILE_NAME} is not installed; Fast DDS starts with its '
+              'defaults (shared memory between processes)', file=sys.stderr)
     return True
