@@ -81,7 +81,8 @@ def main(argv=None) -> int:
         return 0
     env = dict(os.environ)
     if a.profile == 'fastdds':
-        for var in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE'):
+        from trampoline_quadruped.ros import dds_profile
+        for var in (dds_profile.PROFILE_VAR, dds_profile.MARK_VAR):
             env.pop(var, None)
     t0 = time.monotonic() + a.after
     for k in range(a.count):

@@ -99,6 +99,20 @@ def choose(environ=None) -> Tuple[Optional[str], str]:
     return str(path), 'shipped: user data over UDP loopback, no shared memory'
 
 
+def _apply(env: MutableMapping[str, str]) -> str:
+    """Set or clear the package's profile in ``env`` as :func:`choose` decides; its reason."""
+    path, why = choose(env)
+    ours = env.get(MARK_VAR)
+    if path is not None:
+        env[PROFILE_VAR] = path
+        env[MARK_VAR] = path
+    elif ours is not None:
+        if env.get(PROFILE_VAR) == ours:
+            del env[PROFILE_VAR]
+        del env[MARK_VAR]
+    return why
+
+
 def apply(environ: Optional[MutableMapping[str, str]] = None) -> Optional[str]:
     """
     Set ``FASTRTPS_DEFAULT_PROFILES_FILE`` as :func:`choose` decides; return the profile.
@@ -108,15 +122,7 @@ def apply(environ: Optional[MutableMapping[str, str]] = None) -> Optional[str]:
     decided again and removed where it no longer fits; the user's own is never touched.
     """
     env = os.environ if environ is None else environ
-    path, _why = choose(env)
-    ours = env.get(MARK_VAR)
-    if path is not None:
-        env[PROFILE_VAR] = path
-        env[MARK_VAR] = path
-    elif ours is not None:
-        if env.get(PROFILE_VAR) == ours:
-            del env[PROFILE_VAR]
-        del env[MARK_VAR]
+    _apply(env)
     return env.get(PROFILE_VAR) or None
 
 
@@ -128,8 +134,7 @@ def apply_or_report(prog: str) -> bool:
     A shipped profile that is not installed leaves Fast DDS's defaults, with a warning.
     """
     try:
-        _path, why = choose()
-        apply()
+        why = _apply(os.environ)
     except ValueError as exc:
         print(f'{prog}: error: {exc}', file=sys.stderr)
         return False
